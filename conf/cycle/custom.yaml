@@ -1,0 +1,4 @@
+# A CSV file with columns time_s,speed_mps and optional grade: cycle=custom cycle.path=FILE
+name: custom
+source: csv
+path: null

@@ -1,0 +1,4 @@
+# Any cycle bundled with FASTSim by its file name; `cycle=wltc_3a` selects this with file=wltc_3a.
+name: null
+source: fastsim
+file: null

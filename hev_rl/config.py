@@ -1,0 +1,149 @@
+"""Composing `conf/` with Hydra's compose API, and turning config nodes into objects.
+
+Commands build their config here from `key=value` overrides, exactly as Hydra's command line
+would, with three conveniences that Hydra alone does not give:
+  * `vehicle.<param>=V` overrides any FASTSim vehicle parameter without Hydra's `+` prefix
+    (the parameter name is checked against FASTSim's list when the vehicle is built);
+  * `cycle=<name>` also accepts any FASTSim bundled cycle file name and any CSV path;
+  * every composition error becomes a one-line `HevRlError` naming the key and allowed values.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from hev_rl.errors import HevRlError, closest
+
+_VEHICLE_KEYS = ("name", "db_id")
+
+
+def conf_dir() -> Path:
+    """The project's `conf/` folder (next to the package), or $HEV_RL_CONF."""
+    env = os.environ.get("HEV_RL_CONF")
+    path = Path(env) if env else Path(__file__).resolve().parent.parent / "conf"
+    if not path.is_dir():
+        raise HevRlError(f"config folder {path} not found; set HEV_RL_CONF to the conf/ folder")
+    return path
+
+
+def group_options(group: str) -> list[str]:
+    """The config files of a group, e.g. group_options('vehicle') -> ['cmax', 'i3', ...]."""
+    folder = conf_dir() / group
+    return sorted(p.stem for p in folder.glob("*.yaml"))
+
+
+def vehicle_names() -> list[str]:
+    return group_options("vehicle")
+
+
+def cycle_names() -> list[str]:
+    """Cycle configs a user names directly (`custom` and `fastsim` are selected implicitly)."""
+    return [n for n in group_options("cycle") if n not in ("custom", "fastsim")]
+
+
+def load_group_config(group: str, name: str) -> DictConfig:
+    options = group_options(group)
+    if name not in options:
+        raise HevRlError(
+            f"unknown {group} {name!r}{closest(name, options)}; allowed: {', '.join(options)}"
+        )
+    return OmegaConf.load(conf_dir() / group / f"{name}.yaml")
+
+
+def load_cycle_config(name: str) -> DictConfig:
+    return load_group_config("cycle", name)
+
+
+def _split(override: str) -> tuple[str, str]:
+    if "=" not in override:
+        raise HevRlError(f"override {override!r} is not of the form key=value")
+    key, value = override.split("=", 1)
+    return key.strip(), value.strip()
+
+
+def rewrite_overrides(overrides: Sequence[str]) -> list[str]:
+    """Translate the conveniences above into plain Hydra overrides."""
+    from hev_rl.sim.cycle import fastsim_cycle_names
+
+    result: list[str] = []
+    for override in overrides:
+        key, value = _split(override)
+        bare = key.lstrip("+~")
+        if bare == "vehicle" and value not in vehicle_names():
+            hint = "; or select a FASTSim DB row with vehicle.db_id=N"
+            raise HevRlError(
+                f"unknown vehicle {value!r}{closest(value, vehicle_names())}; "
+                f"allowed: {', '.join(vehicle_names())}{hint}"
+            )
+        if bare == "cycle" and value not in group_options("cycle"):
+            if value.endswith(".csv") or Path(value).is_file():
+                result += ["cycle=custom", f"cycle.path={value}"]
+                continue
+            if value in fastsim_cycle_names():
+                result += ["cycle=fastsim", f"cycle.file={value}", f"cycle.name={value}"]
+                continue
+            allowed = cycle_names() + fastsim_cycle_names()
+            raise HevRlError(
+                f"unknown cycle {value!r}{closest(value, allowed)}; allowed: "
+                f"{', '.join(cycle_names())}, a FASTSim cycle ({', '.join(fastsim_cycle_names())})"
+                ", or a CSV path"
+            )
+        if key.startswith("vehicle.") and key.count(".") == 1 and key.split(".")[1] not in _VEHICLE_KEYS:
+            result.append(f"++{key}={value}")
+            continue
+        result.append(override)
+    return result
+
+
+def compose(config_name: str, overrides: Sequence[str] = ()) -> DictConfig:
+    """The config `conf/<config_name>.yaml` with `overrides` applied, resolved and checked."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    plain = rewrite_overrides(overrides)
+    try:
+        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+            cfg = hydra_compose(config_name=config_name, overrides=plain)
+        OmegaConf.resolve(cfg)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise HevRlError(_one_line(exc)) from None
+    return cfg
+
+
+def _one_line(exc: Exception) -> str:
+    """Hydra's multi-line messages, reduced to the line that says what is wrong."""
+    text = str(exc).strip()
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    if not lines:
+        return type(exc).__name__
+    message = lines[0]
+    if "Could not override" in message or "not in struct" in text:
+        key = message.split("'")[1] if "'" in message else message
+        return f"unknown config key {key!r}: check the spelling, or list the keys with --cfg"
+    if "Could not find" in message:
+        options = [ln for ln in lines[1:] if not ln.endswith(":")]
+        return f"{message}; allowed: {', '.join(options)}" if options else message
+    return message.replace("\t", " ")
+
+
+def vehicle_from_config(node: Any):
+    """The `Vehicle` a `vehicle` config node describes: DB row plus parameter overrides."""
+    from hev_rl.sim.vehicle import load_vehicle
+
+    node = OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else dict(node)
+    if node.get("db_id") is None:
+        raise HevRlError("vehicle.db_id is not set: give a FASTSim DB row, e.g. vehicle.db_id=12")
+    overrides = {k: v for k, v in node.items() if k not in _VEHICLE_KEYS}
+    veh = load_vehicle(node["db_id"], overrides)
+    return veh
+
+
+def to_yaml(cfg: DictConfig) -> str:
+    return OmegaConf.to_yaml(cfg, resolve=True)

@@ -1,0 +1,98 @@
+"""Tables and figures: what a run did, for people who would rather look than read."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; no display is assumed
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from hev_rl.sim.run import Result  # noqa: E402
+
+KMH_PER_MPS = 3.6
+# Strategy colours, fixed so that every figure reads the same way (the paper's: RL blue, rule red).
+COLORS = {"rule": "tab:red", "rl": "tab:blue", "dp": "tab:green", "ecms": "tab:purple"}
+
+
+def color_for(label: str, index: int) -> str:
+    for key, color in COLORS.items():
+        if label.startswith(key):
+            return color
+    return f"C{index % 10}"
+
+
+def plot_runs(results: Mapping[str, Result], title: str = "") -> plt.Figure:
+    """Speed, SOC, cumulative energy and component powers of one or more runs of one cycle."""
+    fig, axes = plt.subplots(4, 1, figsize=(11, 10), sharex=True,
+                             gridspec_kw={"height_ratios": [1.2, 1, 1, 1]})
+    ax_speed, ax_soc, ax_energy, ax_power = axes
+    first = next(iter(results.values()))
+    time_s = first.time_s
+    ax_speed.plot(time_s, first.cycle_mps * KMH_PER_MPS, color="0.2", lw=1.0, ls="--",
+                  label="cycle")
+    for k, (label, res) in enumerate(results.items()):
+        color = color_for(label, k)
+        frame = res.to_frame()
+        ax_speed.plot(time_s, res.trace("mps_ach") * KMH_PER_MPS, color=color, lw=0.9,
+                      label=f"{label} (max miss {res.max_speed_miss_mps:.2f} m/s)")
+        ax_soc.plot(time_s, res.trace("soc"), color=color, lw=1.0, label=label)
+        ax_energy.plot(time_s, frame["total_kwh_cum"], color=color, lw=1.4,
+                       label=f"{label} total {res.total_kwh:.3f} kWh")
+        ax_energy.plot(time_s, frame["fuel_kwh_cum"], color=color, lw=0.8, ls=":")
+        ax_energy.plot(time_s, frame["ess_kwh_cum"], color=color, lw=0.8, ls="-.")
+        ax_power.plot(time_s, res.trace("fc_kw_out"), color=color, lw=0.8,
+                      label=f"{label} engine")
+        if len(results) == 1:
+            ax_power.plot(time_s, res.trace("mc_mech_kw_out"), color="tab:green", lw=0.6,
+                          alpha=0.8, label="motor")
+    veh = first.vehicle
+    if not veh.no_elec_sys:
+        for bound in (veh.min_soc, veh.max_soc):
+            ax_soc.axhline(bound, color="0.6", lw=0.6, ls="--")
+    ax_speed.set_ylabel("speed (km/h)")
+    ax_soc.set_ylabel("SOC (-)")
+    ax_energy.set_ylabel("cumulative energy (kWh)\n— total  ··· fuel  -· battery")
+    ax_power.set_ylabel("power (kW)")
+    ax_power.set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left")
+    fig.suptitle(title or f"{veh.scenario_name} on {first.cycle.name}")
+    fig.tight_layout()
+    return fig
+
+
+def format_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str],
+                 digits: int = 3) -> str:
+    """A plain-text table (for terminals and logs)."""
+    def cell(value: Any) -> str:
+        if isinstance(value, (float, np.floating)):
+            return f"{value:.{digits}f}"
+        return str(value)
+
+    body = [[cell(row.get(col, "")) for col in columns] for row in rows]
+    widths = [max(len(col), *(len(r[i]) for r in body)) if body else len(col)
+              for i, col in enumerate(columns)]
+    lines = ["  ".join(col.ljust(w) for col, w in zip(columns, widths, strict=True))]
+    lines.append("  ".join("-" * w for w in widths))
+    numeric = [all(isinstance(row.get(col), (int, float, np.number)) for row in rows)
+               for col in columns]
+    lines += ["  ".join(v.rjust(w) if num else v.ljust(w)
+                        for v, w, num in zip(r, widths, numeric, strict=True)) for r in body]
+    return "\n".join(lines)
+
+
+def metrics_table(result: Result) -> str:
+    """One run's metrics, one per line, with units."""
+    units = {"total_kwh": "kWh", "fuel_kwh": "kWh", "ess_kwh": "kWh",
+             "soc_corrected_fuel_kwh": "kWh", "init_soc": "", "final_soc": "",
+             "max_speed_miss_mps": "m/s", "distance_km": "km", "energy_audit_error": ""}
+    rows = [{"metric": key, "value": (f"{result.metrics[key]:.1e}" if key == "energy_audit_error"
+                                      else f"{result.metrics[key]:.4f}"), "unit": unit}
+            for key, unit in units.items()]
+    return format_table(rows, ["metric", "value", "unit"], digits=4)
+

@@ -1,0 +1,115 @@
+"""Run folders and crash-safe writes.
+
+Every file hev-rl writes goes to a temporary name first and is renamed into place, so a crash or
+Ctrl-C never leaves a half-written file, and a file that existed is only ever replaced whole.
+A new run folder is filled under a hidden staging name and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as dt
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from hev_rl.errors import HevRlError
+
+OUTPUT_ROOT = Path("outputs")
+
+
+def timestamp() -> str:
+    return dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def default_run_dir(kind: str, *parts: str) -> Path:
+    """outputs/<kind>/<part>__<part>__<time>, made unique if that name is taken."""
+    name = "__".join([*parts, timestamp()])
+    path = OUTPUT_ROOT / kind / name
+    suffix = 1
+    while path.exists():
+        suffix += 1
+        path = OUTPUT_ROOT / kind / f"{name}-{suffix}"
+    return path
+
+
+def check_new_run_dir(path: Path) -> Path:
+    """A run folder that may be created: absent, or an empty folder."""
+    path = Path(path)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise HevRlError(
+            f"run_dir={path} already exists and is not empty; choose another folder or remove it"
+        )
+    return path
+
+
+@contextlib.contextmanager
+def staged_dir(final: Path) -> Iterator[Path]:
+    """Yield a staging folder that becomes `final` only if the block completes."""
+    final = check_new_run_dir(Path(final))
+    final.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
+    try:
+        yield staging
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    if final.exists():
+        final.rmdir()  # empty, by check_new_run_dir
+    os.replace(staging, final)
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    """Write `data` to `path` via a temporary file in the same folder and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mode = "wb" if isinstance(data, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode) as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: Path, payload: Any) -> None:
+    write_atomic(path, json.dumps(payload, indent=2, default=_jsonable) + "\n")
+
+
+def write_frame(path: Path, frame) -> None:
+    """A pandas DataFrame as CSV, atomically."""
+    write_atomic(path, frame.to_csv(index=False))
+
+
+def save_figure(fig, path: Path, dpi: int = 120) -> None:
+    """A matplotlib figure as PNG, atomically; the figure is closed."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    write_atomic(path, buffer.getvalue())
+
+
+def _jsonable(value: Any) -> Any:
+    try:
+        import numpy as np
+
+        if isinstance(value, np.generic):
+            return value.item()
+        if isinstance(value, np.ndarray):
+            return value.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"cannot write {type(value).__name__} as JSON")

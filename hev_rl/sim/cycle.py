@@ -1,0 +1,279 @@
+"""Drive cycles: FASTSim's bundled cycles, the NEDC built from its regulation, and user CSV files.
+
+A cycle is a speed trace sampled at increasing times, with an optional road grade (rise/run)
+per sample. FASTSim's step `i` covers the interval (time_s[i-1], time_s[i]] and targets
+speed_mps[i] at its end; the same convention holds here.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from hev_rl.errors import HevRlError, closest
+from hev_rl.sim.vehicle import fastsim_resources
+
+KMH_PER_MPS = 3.6
+
+
+@dataclass(frozen=True)
+class Cycle:
+    """A drive cycle: `time_s` strictly increasing, `speed_mps` >= 0, `grade` (rise/run)."""
+
+    name: str
+    time_s: np.ndarray = field(repr=False)
+    speed_mps: np.ndarray = field(repr=False)
+    grade: np.ndarray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("time_s", "speed_mps", "grade"):
+            array = np.ascontiguousarray(getattr(self, name), dtype=np.float64)
+            array.setflags(write=False)
+            object.__setattr__(self, name, array)
+
+    def __len__(self) -> int:
+        return len(self.time_s)
+
+    @property
+    def dt_s(self) -> np.ndarray:
+        """Step durations; dt_s[0] = 0 (the initial state is not a step)."""
+        return np.diff(self.time_s, prepend=self.time_s[0])
+
+    @functools.cached_property
+    def sin_slope(self) -> np.ndarray:
+        """sin(atan(grade)) per sample, evaluated as FASTSim does (numpy, one scalar at a time,
+        whose last bit can differ from the C library's)."""
+        return self._slope_terms()[0]
+
+    @functools.cached_property
+    def cos_slope(self) -> np.ndarray:
+        return self._slope_terms()[1]
+
+    def _slope_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        if not np.any(self.grade):
+            return np.zeros(len(self)), np.ones(len(self))
+        slopes = [np.arctan(g) for g in self.grade]
+        return (np.array([np.sin(a) for a in slopes], dtype=np.float64),
+                np.array([np.cos(a) for a in slopes], dtype=np.float64))
+
+    @property
+    def accel_mps2(self) -> np.ndarray:
+        """Acceleration over each step (0 for the initial sample)."""
+        dt = self.dt_s
+        accel = np.zeros_like(self.speed_mps)
+        accel[1:] = np.diff(self.speed_mps) / dt[1:]
+        return accel
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1] - self.time_s[0])
+
+    @property
+    def distance_km(self) -> float:
+        """Distance as FASTSim counts it: the speed at the end of each step times its length."""
+        return float(np.sum(self.speed_mps * self.dt_s) / 1000.0)
+
+    @property
+    def max_speed_kmh(self) -> float:
+        return float(self.speed_mps.max() * KMH_PER_MPS)
+
+    def describe(self) -> dict:
+        return {"name": self.name, "duration_s": self.duration_s,
+                "distance_km": round(self.distance_km, 4), "samples": len(self)}
+
+
+def validate_trace(name: str, time_s: np.ndarray, speed_mps: np.ndarray, grade: np.ndarray,
+                   where: str | None = None) -> None:
+    """Raise a one-line `HevRlError` naming the first bad sample of a trace."""
+    src = where or name
+
+    def row_of(index: int) -> str:
+        # CSV data rows start on line 2, after the header.
+        return f"line {index + 2}" if where else f"sample {index}"
+
+    if len(time_s) < 2:
+        raise HevRlError(f"{src}: a cycle needs at least 2 samples, found {len(time_s)}")
+    for label, values in (("time_s", time_s), ("speed_mps", speed_mps), ("grade", grade)):
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise HevRlError(f"{src}, {row_of(int(bad[0]))}: {label} is not a finite number")
+    bad = np.flatnonzero(speed_mps < 0)
+    if bad.size:
+        raise HevRlError(
+            f"{src}, {row_of(int(bad[0]))}: speed_mps={speed_mps[bad[0]]} is negative; "
+            "speeds must be >= 0"
+        )
+    bad = np.flatnonzero(np.diff(time_s) <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise HevRlError(
+            f"{src}, {row_of(i)}: time_s={time_s[i]} does not increase "
+            f"(previous {time_s[i - 1]}); times must be strictly increasing"
+        )
+
+
+def read_csv_cycle(path: str | Path, name: str | None = None) -> Cycle:
+    """A cycle from a CSV file with columns `time_s,speed_mps` and optionally `grade`.
+
+    FASTSim's own column names (`cycSecs`/`cycMps`/`cycGrade`, or `time_s`/`mps`/`grade`) are
+    read too, so any FASTSim cycle file works.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise HevRlError(f"cycle file {path} does not exist")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise HevRlError(f"cycle file {path}: cannot be read as text ({exc})") from None
+    rows = list(csv.reader(text.splitlines()))
+    rows = [r for r in rows if any(cell.strip() for cell in r)]
+    if not rows:
+        raise HevRlError(f"cycle file {path} is empty: it needs a header time_s,speed_mps[,grade]")
+    header = [h.strip() for h in rows[0]]
+    aliases = {"time_s": ("time_s", "cycSecs"), "speed_mps": ("speed_mps", "mps", "cycMps"),
+               "grade": ("grade", "cycGrade")}
+    columns: dict[str, int] = {}
+    for key, names in aliases.items():
+        for alias in names:
+            if alias in header:
+                columns[key] = header.index(alias)
+                break
+    for key in ("time_s", "speed_mps"):
+        if key not in columns:
+            raise HevRlError(
+                f"cycle file {path}, line 1: no column {key!r} in header {','.join(header)}; "
+                "required columns: time_s,speed_mps (optional: grade)"
+            )
+    data = rows[1:]
+    if not data:
+        raise HevRlError(f"cycle file {path} has a header but no data rows")
+    values = {key: np.empty(len(data)) for key in aliases}
+    for line, row in enumerate(data, start=2):
+        for key in aliases:
+            if key not in columns:
+                values[key][line - 2] = 0.0
+                continue
+            col = columns[key]
+            cell = row[col].strip() if col < len(row) else ""
+            try:
+                values[key][line - 2] = float(cell)
+            except ValueError:
+                raise HevRlError(
+                    f"cycle file {path}, line {line}: {key}={cell!r} is not a number"
+                ) from None
+    validate_trace(str(path), values["time_s"], values["speed_mps"], values["grade"],
+                   where=str(path))
+    return Cycle(name or path.stem, values["time_s"], values["speed_mps"], values["grade"])
+
+
+def fastsim_cycle_names() -> list[str]:
+    """File names (without .csv) of the cycles bundled with fastsim."""
+    folder = fastsim_resources() / "cycles"
+    return sorted(p.stem for p in folder.glob("*.csv"))
+
+
+@functools.lru_cache(maxsize=64)
+def fastsim_cycle(file_name: str) -> Cycle:
+    """A cycle bundled with fastsim, by its file name (e.g. 'wltc_3b').
+
+    Read with pandas as FASTSim reads it: pandas' float parser can differ from Python's in the
+    last bit, and our loop is compared with FASTSim's from identical numbers.
+    """
+    stem = file_name[:-4] if file_name.endswith(".csv") else file_name
+    path = fastsim_resources() / "cycles" / f"{stem}.csv"
+    if not path.is_file():
+        names = fastsim_cycle_names()
+        raise HevRlError(
+            f"unknown FASTSim cycle {stem!r}{closest(stem, names)}; bundled: {', '.join(names)}"
+        )
+    frame = pd.read_csv(path, encoding="utf-8-sig")
+    columns = {"time_s": ("time_s", "cycSecs"), "speed_mps": ("mps", "cycMps"),
+               "grade": ("grade", "cycGrade")}
+    values = {}
+    for key, names in columns.items():
+        found = [n for n in names if n in frame.columns]
+        values[key] = (frame[found[0]].to_numpy(dtype=float) if found
+                       else np.zeros(len(frame)))
+    validate_trace(str(path), values["time_s"], values["speed_mps"], values["grade"],
+                   where=str(path))
+    return Cycle(stem, values["time_s"], values["speed_mps"], values["grade"])
+
+
+# --- NEDC, from UN ECE Regulation 83 (Annex 4a, Appendix 1) --------------------------------
+# Each operation: (duration in s, speed in km/h at its end). Speeds change linearly within an
+# operation; idling and steady speeds repeat the previous speed. Gear changes during an
+# acceleration hold the speed; the one at 176-178 s of the urban part continues the
+# deceleration from 35 to 32 km/h, as the regulation's table gives 32 km/h at its end.
+_ECE15_OPERATIONS = (
+    (11, 0), (4, 15), (8, 15), (2, 10), (3, 0),                    # 0-28 s
+    (21, 0), (5, 15), (2, 15), (5, 32), (24, 32), (8, 10), (3, 0),  # 28-96 s
+    (21, 0), (5, 15), (2, 15), (9, 35), (2, 35), (8, 50), (12, 50),  # 96-155 s
+    (8, 35), (13, 35), (2, 32), (7, 10), (3, 0), (7, 0),            # 155-195 s
+)
+_EUDC_OPERATIONS = (
+    (20, 0), (5, 15), (2, 15), (9, 35), (2, 35), (8, 50), (2, 50), (13, 70),  # 0-61 s
+    (50, 70), (8, 50), (69, 50), (13, 70), (50, 70), (35, 100), (30, 100),    # 61-316 s
+    (20, 120), (10, 120), (16, 80), (8, 50), (10, 0), (20, 0),                # 316-400 s
+)
+
+
+def _trace_from_operations(operations: tuple[tuple[int, int], ...]) -> np.ndarray:
+    """Speeds (km/h) at 1 s samples from t=0 to the end of the operations."""
+    speeds = [0.0]
+    for duration_s, end_kmh in operations:
+        start = speeds[-1]
+        speeds.extend(start + (end_kmh - start) * (k / duration_s) for k in range(1, duration_s + 1))
+    return np.asarray(speeds)
+
+
+@functools.lru_cache(maxsize=1)
+def nedc() -> Cycle:
+    """The New European Driving Cycle: four ECE-15 urban parts and one extra-urban part (1180 s)."""
+    urban = _trace_from_operations(_ECE15_OPERATIONS)
+    extra_urban = _trace_from_operations(_EUDC_OPERATIONS)
+    # Parts join end to start: each begins at rest where the previous one stopped.
+    speed_kmh = np.concatenate([urban] + [urban[1:]] * 3 + [extra_urban[1:]])
+    time_s = np.arange(len(speed_kmh), dtype=float)
+    return Cycle("nedc", time_s, speed_kmh / KMH_PER_MPS, np.zeros_like(time_s))
+
+
+def load_cycle(name: str | Path) -> Cycle:
+    """A cycle by config name (wltp_c3, udds, hwfet, us06, nedc), FASTSim file name, or CSV path."""
+    from hev_rl.config import cycle_names, load_cycle_config
+
+    text = str(name)
+    if text in cycle_names():
+        return cycle_from_config(load_cycle_config(text))
+    if text.endswith(".csv") or Path(text).is_file():
+        return read_csv_cycle(text)
+    if text in fastsim_cycle_names():
+        return fastsim_cycle(text)
+    allowed = cycle_names() + fastsim_cycle_names()
+    raise HevRlError(
+        f"unknown cycle {text!r}{closest(text, allowed)}; allowed: {', '.join(cycle_names())}, "
+        f"a FASTSim cycle ({', '.join(fastsim_cycle_names())}) or a CSV path"
+    )
+
+
+def cycle_from_config(cfg) -> Cycle:
+    """Build the cycle a `conf/cycle/*.yaml` node describes (keys: name, source, file/path)."""
+    source = cfg.get("source")
+    name = cfg.get("name") or "cycle"
+    if source == "fastsim":
+        cyc = fastsim_cycle(str(cfg.get("file") or name))
+        return Cycle(name, cyc.time_s, cyc.speed_mps, cyc.grade)
+    if source == "nedc":
+        cyc = nedc()
+        return Cycle(name, cyc.time_s, cyc.speed_mps, cyc.grade)
+    if source == "csv":
+        path = cfg.get("path")
+        if not path:
+            raise HevRlError("cycle=custom needs cycle.path=FILE (a CSV with time_s,speed_mps)")
+        return read_csv_cycle(path, name=Path(str(path)).stem if name == "custom" else name)
+    raise HevRlError(f"cycle.source={source!r} is not one of fastsim, nedc, csv")
+

@@ -1,0 +1,255 @@
+"""Whole-cycle runs on the step physics, their metrics and their energy audit.
+
+`run_cycle` drives a batch of runs of one vehicle over one cycle (rule-based or with given
+actions); `Result` holds one run's traces and the metrics every part of hev-rl reports:
+
+  fuel_kwh    fuel energy into the engine, sum(fc_kw_in * dt)
+  ess_kwh     net battery output at its terminals, sum(ess_kw_out * dt) (negative: charged)
+  total_kwh   fuel_kwh + ess_kwh, the paper's metric (FASTSim's fuel + battery energy)
+  soc_corrected_fuel_kwh
+              fuel plus the fuel-equivalent of the SOC change, as FASTSim's
+              `estimate_soc_corrected_fuel_kJ` computes it, so that runs ending at different SOCs
+              compare fairly
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from hev_rl.errors import HevRlError
+from hev_rl.sim import physics as P
+from hev_rl.sim.cycle import Cycle
+from hev_rl.sim.vehicle import Vehicle
+
+# FASTSim's SimDriveParams.sim_count_max: the most charge-balance passes for an HEV start.
+HEV_SOC_ITERATIONS_MAX = 30
+
+METRIC_KEYS = ("total_kwh", "fuel_kwh", "ess_kwh", "soc_corrected_fuel_kwh", "init_soc",
+               "final_soc", "max_speed_miss_mps", "distance_km", "energy_audit_error")
+
+
+def check_init_soc(veh: Vehicle, init_soc: float) -> float:
+    """`init_soc` as a float within the vehicle's SOC window, or a one-line error."""
+    try:
+        value = float(init_soc)
+    except (TypeError, ValueError):
+        raise HevRlError(f"init_soc={init_soc!r} is not a number") from None
+    if not math.isfinite(value):
+        raise HevRlError(f"init_soc={init_soc!r} is not a finite number")
+    if veh.no_elec_sys:
+        return value
+    if not veh.min_soc <= value <= veh.max_soc:
+        raise HevRlError(
+            f"init_soc={init_soc} is outside {veh.scenario_name}'s SOC range: allowed "
+            f"{veh.min_soc} to {veh.max_soc}"
+        )
+    return value
+
+
+def run_cycle(veh: Vehicle, cyc: Cycle, init_soc: np.ndarray | float, mode: int = P.RULE,
+              actions: np.ndarray | None = None) -> np.ndarray:
+    """Traces (B, T, N_SIGNALS) of B runs over `cyc` from the given initial SOCs."""
+    init = np.atleast_1d(np.asarray(init_soc, dtype=np.float64))
+    n_runs, n_steps = init.size, len(cyc)
+    if mode == P.ACTION:
+        if not veh.is_hybrid:
+            raise HevRlError(
+                f"{veh.scenario_name} is a {veh.powertrain} without both an engine and an "
+                "electric drive: only strategy=rule applies to it"
+            )
+        acts = np.asarray(actions, dtype=np.float64)
+        if acts.ndim == 1:
+            acts = np.broadcast_to(acts, (n_runs, acts.size))
+        if acts.shape[1] == n_steps - 1:  # one action per step, none for the initial sample
+            acts = np.concatenate([np.zeros((n_runs, 1)), acts], axis=1)
+        if acts.shape != (n_runs, n_steps):
+            raise HevRlError(
+                f"actions have shape {acts.shape}; expected ({n_runs}, {n_steps - 1}) for "
+                f"{n_steps - 1} steps of {cyc.name}"
+            )
+        if not np.all(np.isfinite(acts)) or np.any(acts < 0):
+            raise HevRlError("actions must be finite and >= 0 (engine power / cycle power)")
+        acts = np.ascontiguousarray(acts)
+    else:
+        acts = np.zeros((1, 1))
+    traces = np.empty((n_runs, n_steps, P.N_SIGNALS))
+    P.run_batch(veh.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope, cyc.cos_slope, init, acts,
+                mode, traces)
+    return traces
+
+
+def default_init_soc(veh: Vehicle, cyc: Cycle) -> tuple[float, int]:
+    """FASTSim's start: mid-window (Conv), max_soc (PHEV, BEV), charge-balanced (HEV).
+
+    For an HEV, FASTSim's `sim_drive()` repeats the cycle from the previous pass's final SOC
+    until the SOC change is within `ess_to_fuel_ok_error` of the fuel energy (at most 30 passes),
+    then runs once more from the last final SOC. Returns (init_soc, passes made).
+    """
+    if veh.powertrain in ("PHEV", "BEV"):
+        return float(veh.max_soc), 0
+    init = (veh.max_soc + veh.min_soc) / 2.0
+    if veh.powertrain == "Conv":
+        return init, 0
+    dt_s = cyc.dt_s
+    ess_to_fuel = 1.0
+    passes = 0
+    while ess_to_fuel > veh.ess_to_fuel_ok_error and passes < HEV_SOC_ITERATIONS_MAX:
+        passes += 1
+        trace = run_cycle(veh, cyc, init)[0]
+        fuel_kj = float(np.sum(trace[:, P.FC_KW_IN] * dt_s))
+        soc_change = trace[0, P.SOC] - trace[-1, P.SOC]
+        ess_to_fuel = abs(soc_change * veh.ess_max_kwh * 3600 / fuel_kj) if fuel_kj > 0 else 0.0
+        init = min(1.0, max(0.0, float(trace[-1, P.SOC])))
+    if not veh.min_soc <= init <= veh.max_soc:
+        # FASTSim's sim_drive() raises here too.
+        raise HevRlError(
+            f"FASTSim's charge-balanced start for {veh.scenario_name} on {cyc.name} ends at SOC "
+            f"{init:.4f}, outside the vehicle's range {veh.min_soc} to {veh.max_soc}; "
+            "give init_soc explicitly"
+        )
+    return init, passes
+
+
+def _masked_ratio(mask: np.ndarray, numer: np.ndarray, denom: np.ndarray,
+                  default: np.ndarray) -> np.ndarray:
+    """Per run: sum(numer[mask]) / sum(denom[mask]), or `default` where the mask is empty."""
+    num = np.where(mask, numer, 0.0).sum(axis=-1)
+    den = np.where(mask, denom, 0.0).sum(axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = num / den
+    return np.where(mask.any(axis=-1) & (den != 0), ratio, default)
+
+
+def soc_corrected_fuel_kj(veh: Vehicle, traces: np.ndarray, fuel_kj: np.ndarray) -> np.ndarray:
+    """Fuel plus the fuel-equivalent of the SOC change (FASTSim's estimate), per run.
+
+    The average efficiencies are those of the run itself. Where the engine never ran, its peak
+    efficiency stands in (FASTSim's formula is 0/0 there): the cheapest fuel the engine could
+    have spent to restore the charge, so the correction errs low rather than high.
+    """
+    if veh.no_elec_sys or veh.params["fc_max_kw"] == 0:
+        return fuel_kj
+    t = traces
+    mc_mech, mc_elec = t[..., P.MC_MECH_KW_OUT], t[..., P.MC_ELEC_KW_IN]
+    n = t.shape[0]
+    mc_chg_eff = _masked_ratio(mc_mech < 0, mc_elec, mc_mech, np.full(n, veh.mc_peak_eff))
+    mc_dis_eff = _masked_ratio(mc_mech > 0, mc_mech, mc_elec, mc_chg_eff)
+    ess_traction_frac = _masked_ratio(mc_elec > 0, mc_elec, t[..., P.ESS_KW_OUT], np.ones(n))
+    fc_total_eff = _masked_ratio(np.ones_like(mc_mech, dtype=bool), t[..., P.FC_KW_OUT],
+                                 t[..., P.FC_KW_IN], np.full(n, veh.fc_peak_eff))
+    fc_eff = _masked_ratio(t[..., P.TRANS_KW_IN] > 0, t[..., P.FC_KW_OUT], t[..., P.FC_KW_IN],
+                           fc_total_eff)
+    fc_eff = np.where(fc_eff > 0, fc_eff, veh.fc_peak_eff)
+    delta_soc = t[:, -1, P.SOC] - t[:, 0, P.SOC]
+    ess_eff = math.sqrt(veh.ess_round_trip_eff)
+    kj_per_soc_gain = (veh.ess_max_kwh * 3600 * ess_eff * mc_dis_eff * ess_traction_frac) / fc_eff
+    kj_per_soc_loss = (veh.ess_max_kwh * 3600) / (ess_eff * mc_chg_eff * fc_eff)
+    k = np.where(delta_soc >= 0, kj_per_soc_gain, kj_per_soc_loss)
+    return fuel_kj - delta_soc * k
+
+
+def energy_audit(veh: Vehicle, cyc: Cycle, traces: np.ndarray) -> np.ndarray:
+    """Relative error of the energy balance per run: (sources - sinks) / sources.
+
+    Sources: fuel, battery chemical energy (from the SOC change), the vehicle's kinetic energy
+    lost. Sinks: drag, climbing, rolling, friction brakes, transmission, motor, battery and
+    engine losses, aux load, and the wheels' rotational energy (which FASTSim's own audit
+    leaves out).
+    """
+    dt = cyc.dt_s
+    t = traces
+
+    def kj(signal: int) -> np.ndarray:
+        return (t[..., signal] * dt).sum(axis=-1)
+
+    ess_out = t[..., P.ESS_KW_OUT]
+    sqrt_eff = math.sqrt(veh.ess_round_trip_eff)
+    ess_loss_kw = np.where(ess_out < 0, -ess_out * (1 - sqrt_eff), ess_out * (1 / sqrt_eff - 1))
+    if veh.no_elec_sys:
+        ess_loss_kw = np.zeros_like(ess_out)
+    ess_chem_kj = (t[:, 0, P.ESS_KWH] - t[:, -1, P.ESS_KWH]) * 3600
+    ke_kj = 0.5 * veh.veh_kg * (t[:, 0, P.MPS_ACH] ** 2 - t[:, -1, P.MPS_ACH] ** 2) / 1000
+    sources = kj(P.FC_KW_IN) + ess_chem_kj + ke_kj
+    sinks = (kj(P.DRAG_KW) + kj(P.ASCENT_KW) + kj(P.RR_KW) + kj(P.FRIC_BRAKE_KW)
+             + (kj(P.TRANS_KW_IN) - kj(P.TRANS_KW_OUT)) + (kj(P.MC_ELEC_KW_IN) - kj(P.MC_MECH_KW_OUT))
+             + (ess_loss_kw * dt).sum(axis=-1) + kj(P.AUX_KW)
+             + (kj(P.FC_KW_IN) - kj(P.FC_KW_OUT)) + kj(P.TIRE_INERTIA_KW))
+    scale = np.maximum(np.abs(sources), 1e-9)
+    return (sources - sinks) / scale
+
+
+def batch_metrics(veh: Vehicle, cyc: Cycle, traces: np.ndarray) -> dict[str, np.ndarray]:
+    """The metrics of every run in a batch, as arrays over runs."""
+    dt = cyc.dt_s
+    fuel_kj = (traces[..., P.FC_KW_IN] * dt).sum(axis=-1)
+    ess_kj = (traces[..., P.ESS_KW_OUT] * dt).sum(axis=-1)
+    return {
+        "total_kwh": (fuel_kj + ess_kj) / 3600,
+        "fuel_kwh": fuel_kj / 3600,
+        "ess_kwh": ess_kj / 3600,
+        "soc_corrected_fuel_kwh": soc_corrected_fuel_kj(veh, traces, fuel_kj) / 3600,
+        "init_soc": traces[:, 0, P.SOC].copy(),
+        "final_soc": traces[:, -1, P.SOC].copy(),
+        "max_speed_miss_mps": np.abs(traces[..., P.MPS_ACH] - cyc.speed_mps).max(axis=-1),
+        "distance_km": (traces[..., P.MPS_ACH] * dt).sum(axis=-1) / 1000,
+        "energy_audit_error": energy_audit(veh, cyc, traces),
+    }
+
+
+@dataclass
+class Result:
+    """One run: its metrics as attributes, its per-step traces as arrays (`trace(name)`)."""
+
+    vehicle: Vehicle
+    cycle: Cycle
+    strategy: str
+    traces: np.ndarray = field(repr=False)  # (T, N_SIGNALS)
+    metrics: dict[str, float]
+    hev_soc_passes: int = 0
+
+    def __getattr__(self, name: str) -> Any:
+        metrics = self.__dict__.get("metrics", {})
+        if name in metrics:
+            return metrics[name]
+        if name in P.SIG:
+            return self.traces[:, P.SIG[name]]
+        raise AttributeError(name)
+
+    def trace(self, name: str) -> np.ndarray:
+        return self.traces[:, P.SIG[name]]
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return self.cycle.time_s
+
+    @property
+    def cycle_mps(self) -> np.ndarray:
+        return self.cycle.speed_mps
+
+    def to_frame(self) -> pd.DataFrame:
+        """Per-step traces: time, cycle speed, every signal, cumulative energies (kWh)."""
+        frame = pd.DataFrame(self.traces, columns=list(P.SIGNALS))
+        dt = self.cycle.dt_s
+        frame.insert(0, "cycle_mps", self.cycle.speed_mps)
+        frame.insert(0, "time_s", self.cycle.time_s)
+        frame["fuel_kwh_cum"] = np.cumsum(frame["fc_kw_in"] * dt) / 3600
+        frame["ess_kwh_cum"] = np.cumsum(frame["ess_kw_out"] * dt) / 3600
+        frame["total_kwh_cum"] = frame["fuel_kwh_cum"] + frame["ess_kwh_cum"]
+        return frame
+
+    def summary(self) -> dict[str, Any]:
+        return {"vehicle": self.vehicle.scenario_name, "cycle": self.cycle.name,
+                "strategy": self.strategy, **self.metrics}
+
+
+def result_from_traces(veh: Vehicle, cyc: Cycle, strategy: str, traces: np.ndarray,
+                       hev_soc_passes: int = 0) -> Result:
+    """Wrap run 0 of a traces batch (or a single (T, K) trace) as a `Result`."""
+    batch = traces if traces.ndim == 3 else traces[None]
+    metrics = {k: float(v[0]) for k, v in batch_metrics(veh, cyc, batch[:1]).items()}
+    return Result(veh, cyc, strategy, batch[0], metrics, hev_soc_passes)

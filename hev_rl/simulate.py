@@ -1,0 +1,111 @@
+"""The Python API for single runs: `simulate(vehicle, cycle, strategy, init_soc)`."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from hev_rl.errors import HevRlError
+from hev_rl.sim import physics as P
+from hev_rl.sim.cycle import Cycle, load_cycle
+from hev_rl.sim.run import Result, check_init_soc, default_init_soc, result_from_traces, run_cycle
+from hev_rl.sim.vehicle import Vehicle, load_vehicle
+
+
+def resolve_vehicle(vehicle: str | int | Vehicle) -> Vehicle:
+    """A `Vehicle` from a config name ('prius'), a FASTSim DB number (12) or a Vehicle."""
+    from hev_rl.config import load_group_config, vehicle_from_config
+
+    if isinstance(vehicle, Vehicle):
+        return vehicle
+    if isinstance(vehicle, (int, np.integer)) or (isinstance(vehicle, str) and vehicle.isdigit()):
+        return load_vehicle(int(vehicle))
+    return vehicle_from_config(load_group_config("vehicle", str(vehicle)))
+
+
+def resolve_cycle(cycle: str | Path | Cycle) -> Cycle:
+    return cycle if isinstance(cycle, Cycle) else load_cycle(cycle)
+
+
+def strategy_label(strategy) -> str:
+    if isinstance(strategy, str):
+        return strategy
+    if np.ndim(strategy) == 0:
+        return f"action={float(strategy):g}"
+    return "actions"
+
+
+def simulate(vehicle: str | int | Vehicle, cycle: str | Path | Cycle,
+             strategy: str | float | Sequence[float] | np.ndarray = "rule",
+             init_soc: float | None = None) -> Result:
+    """Run one vehicle over one cycle and return its metrics and per-step traces.
+
+    strategy: "rule" (FASTSim's rule-based control), a number (the engine's share of the cycle
+    power at every step), or an array of one action per step (len(cycle) - 1 values).
+    init_soc: None for FASTSim's start (max_soc for PHEVs and BEVs, charge-balanced for HEVs,
+    mid-window for conventional vehicles); else a SOC within the vehicle's window.
+    """
+    veh = resolve_vehicle(vehicle)
+    cyc = resolve_cycle(cycle)
+    passes = 0
+    if init_soc is None:
+        init, passes = default_init_soc(veh, cyc)
+    else:
+        init = check_init_soc(veh, init_soc)
+    if isinstance(strategy, str):
+        if strategy == "rule":
+            traces = run_cycle(veh, cyc, init)
+        else:
+            try:
+                action = float(strategy)
+            except ValueError:
+                raise HevRlError(
+                    f"strategy={strategy!r}: allowed 'rule' or a number >= 0 (the engine's share "
+                    "of the cycle power)"
+                ) from None
+            traces = run_cycle(veh, cyc, init, P.ACTION, np.full(len(cyc) - 1, action))
+            strategy = action
+    else:
+        actions = np.asarray(strategy, dtype=float)
+        if actions.ndim == 0:
+            actions = np.full(len(cyc) - 1, float(actions))
+        traces = run_cycle(veh, cyc, init, P.ACTION, actions)
+    return result_from_traces(veh, cyc, strategy_label(strategy), traces, passes)
+
+
+def simulate_from_config(cfg) -> tuple[Result, Path]:
+    """`hev-rl simulate`: run the configured strategy and write a run folder.
+
+    The folder holds config.yaml (resolved), metrics.json, traces.csv (one row per step) and
+    run.png (speed, SOC, cumulative energy, powers). Returns the result and the folder.
+    """
+    from hev_rl import report, runs
+    from hev_rl.config import to_yaml, vehicle_from_config
+    from hev_rl.sim.cycle import cycle_from_config
+
+    veh = vehicle_from_config(cfg.vehicle)
+    cyc = cycle_from_config(cfg.cycle)
+    strategy = cfg.strategy
+    if isinstance(strategy, str) and strategy != "rule":
+        try:
+            strategy = float(strategy)
+        except ValueError:
+            raise HevRlError(
+                f"strategy={strategy!r}: allowed 'rule' or a number >= 0 (the engine's share "
+                "of the cycle power)"
+            ) from None
+    if not isinstance(strategy, str) and not float(strategy) >= 0:
+        raise HevRlError(f"strategy={strategy}: the engine's share must be >= 0")
+    result = simulate(veh, cyc, strategy if isinstance(strategy, str) else float(strategy),
+                      init_soc=cfg.init_soc)
+    label = strategy_label(strategy).replace("=", "")
+    run_dir = Path(cfg.run_dir) if cfg.run_dir else runs.default_run_dir(
+        "simulate", cfg.vehicle.get("name") or veh.label, cyc.name, label)
+    with runs.staged_dir(run_dir) as staging:
+        (staging / "config.yaml").write_text(to_yaml(cfg))
+        runs.write_json(staging / "metrics.json", result.summary())
+        runs.write_frame(staging / "traces.csv", result.to_frame())
+        runs.save_figure(report.plot_runs({result.strategy: result}), staging / "run.png")
+    return result, run_dir

@@ -1,0 +1,53 @@
+"""Shared fixtures: FASTSim 2.1.5 reference runs (cached per session) and quiet logging."""
+
+from __future__ import annotations
+
+import functools
+import logging
+
+import numpy as np
+import pytest
+
+
+@functools.cache
+def fastsim_run(db_id: int, cycle_file: str, init_soc: float | None):
+    """FASTSim's own Python `SimDrive` on a DB vehicle and a bundled cycle."""
+    logging.getLogger("fastsim").setLevel(logging.ERROR)
+    from fastsim import cycle, simdrive, vehicle
+
+    veh = vehicle.Vehicle.from_vehdb(db_id)
+    cyc = cycle.Cycle.from_file(cycle_file)
+    sd = simdrive.SimDrive(cyc, veh)
+    sd.sim_drive(init_soc)
+    dt = np.asarray(sd.cyc.dt_s)
+    return {
+        "fuel_kwh": float(np.sum(sd.fs_kw_out_ach * dt) / 3600),
+        "ess_kwh": float(np.sum(sd.ess_kw_out_ach * dt) / 3600),
+        "final_soc": float(sd.soc[-1]),
+        "max_speed_miss_mps": float(sd.trace_miss_speed_mps),
+        "energy_audit_error": float(sd.energy_audit_error),
+        "traces": {
+            "mps_ach": np.asarray(sd.mps_ach, dtype=float),
+            "soc": np.asarray(sd.soc, dtype=float),
+            "fc_kw_out": np.asarray(sd.fc_kw_out_ach, dtype=float),
+            "fc_kw_in": np.asarray(sd.fc_kw_in_ach, dtype=float),
+            "ess_kw_out": np.asarray(sd.ess_kw_out_ach, dtype=float),
+            "mc_mech_kw_out": np.asarray(sd.mc_mech_kw_out_ach, dtype=float),
+            "mc_elec_kw_in": np.asarray(sd.mc_elec_kw_in_ach, dtype=float),
+            "trans_kw_out": np.asarray(sd.trans_kw_out_ach, dtype=float),
+            "fric_brake_kw": np.asarray(sd.cyc_fric_brake_kw, dtype=float),
+            "cur_max_trans_kw_out": np.asarray(sd.cur_max_trans_kw_out, dtype=float),
+        },
+        "min_soc": float(veh.min_soc),
+    }
+
+
+@pytest.fixture(scope="session")
+def fastsim_reference():
+    return fastsim_run
+
+
+@pytest.fixture(autouse=True)
+def _isolate_outputs(tmp_path, monkeypatch):
+    """Run every test in its own folder so that outputs/ of the checkout is never touched."""
+    monkeypatch.chdir(tmp_path)
