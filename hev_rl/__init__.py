@@ -5,8 +5,11 @@
     result.total_kwh, result.final_soc, result.trace("soc")
 """
 
+from hev_rl import env as _env
 from hev_rl.sim.cycle import Cycle, load_cycle
 from hev_rl.simulate import simulate
+
+_env.register()  # gymnasium.make("hev_rl/PowerSplit-v0")
 
 __all__ = ["Cycle", "load_cycle", "simulate"]
 __version__ = "0.1.0"

@@ -78,6 +78,35 @@ def simulate(overrides: list[str] | None = OVERRIDES,
 
 @app.command()
 @user_errors
+def train(overrides: list[str] | None = OVERRIDES, show_cfg: bool = CFG) -> None:
+    """Train a DDPG agent (prioritized replay, MC-dropout critic) on one vehicle and cycle.
+
+    Defaults are the paper's set-up: vehicle=prius cycle=wltp_c3 train.episodes=10 seed=0.
+    Ctrl-C saves a checkpoint; train.resume=DIR continues. The run folder is the last line.
+    """
+    from hev_rl.report import format_table
+    from hev_rl.train import TrainingInterrupted
+    from hev_rl.train import train as run_training
+
+    cfg = _compose("train", overrides, show_cfg)
+    try:
+        run_dir = run_training(cfg, overrides or [])
+    except TrainingInterrupted as stop:
+        typer.echo(f"{stop}; checkpoint and metrics saved. Continue with: "
+                   f"hev-rl train train.resume={stop.run_dir}", err=True)
+        typer.echo(str(stop.run_dir))
+        raise typer.Exit(130) from None
+    import pandas as pd
+
+    metrics = pd.read_csv(run_dir / "metrics.csv")
+    columns = ["episode", "total_kwh", "fuel_kwh", "ess_kwh", "final_soc", "max_speed_miss_mps",
+               "wall_s"]
+    typer.echo(format_table(metrics[columns].to_dict("records"), columns))
+    typer.echo(str(run_dir))
+
+
+@app.command()
+@user_errors
 def vehicles(all_rows: bool = typer.Option(False, "--all", help="List every FASTSim DB row.")):
     """List the vehicle configs (and, with --all, FASTSim's whole vehicle DB)."""
     from hev_rl.config import load_group_config, vehicle_names

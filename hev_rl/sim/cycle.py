@@ -39,7 +39,7 @@ class Cycle:
     def __len__(self) -> int:
         return len(self.time_s)
 
-    @property
+    @functools.cached_property
     def dt_s(self) -> np.ndarray:
         """Step durations; dt_s[0] = 0 (the initial state is not a step)."""
         return np.diff(self.time_s, prepend=self.time_s[0])
@@ -61,7 +61,7 @@ class Cycle:
         return (np.array([np.sin(a) for a in slopes], dtype=np.float64),
                 np.array([np.cos(a) for a in slopes], dtype=np.float64))
 
-    @property
+    @functools.cached_property
     def accel_mps2(self) -> np.ndarray:
         """Acceleration over each step (0 for the initial sample)."""
         dt = self.dt_s

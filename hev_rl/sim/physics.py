@@ -170,36 +170,41 @@ def safe_drive_kw(veh, elec_budget_kw):
 
     With FASTSim's step-wise efficiency the draw is not monotone in the shaft power (it jumps
     where the efficiency grid steps), so a cap on the maximum alone would not bound the draw.
+    On segment j = [out[j], out[j+1]) the draw is m / eff[max(1, j)]; the answer lies in the first
+    segment whose end draw exceeds the budget, found by bisection on the running maximum of the
+    segment-end draws (`VehicleKernel.mc_drive_end_draw_max`).
     """
     if elec_budget_kw <= 0:
         return 0.0
     out = veh.mc_kw_out_array
-    eff = veh.mc_full_eff_array
-    for j in range(out.size - 1):
-        e = eff[max(1, j)]  # the efficiency on [out[j], out[j+1])
-        if out[j] / e > elec_budget_kw:
-            return out[j] * (1.0 - 1e-12)  # the draw jumps over the budget here
-        if out[j + 1] / e > elec_budget_kw:
-            return elec_budget_kw * e  # the budget is reached inside this segment
-    if veh.mc_max_kw / eff[-1] <= elec_budget_kw:
-        return veh.mc_max_kw
-    return veh.mc_max_kw * (1.0 - 1e-12)
+    j = np.searchsorted(veh.mc_drive_end_draw_max, elec_budget_kw, side="right")
+    if j >= out.size - 1:  # every segment fits; only the exact rating has its own efficiency
+        if veh.mc_max_kw / veh.mc_full_eff_array[-1] <= elec_budget_kw:
+            return veh.mc_max_kw
+        return veh.mc_max_kw * (1.0 - 1e-12)
+    e = veh.mc_full_eff_array[max(1, j)]
+    if out[j] / e > elec_budget_kw:
+        return out[j] * (1.0 - 1e-12)  # the draw jumps over the budget at this segment's start
+    return elec_budget_kw * e  # the budget is reached inside this segment
 
 
 @_jit
 def safe_regen_kw(veh, charge_budget_kw):
-    """Largest motor regeneration (shaft power in) whose charge never exceeds the budget."""
+    """Largest motor regeneration (shaft power in) whose charge never exceeds the budget.
+
+    FASTSim looks regeneration efficiency up on the electric-input grid: on segment
+    [in[j], in[j+1]) the charge is m * eff[max(1, j)].
+    """
     if charge_budget_kw <= 0:
         return 0.0
-    grid = veh.mc_kw_in_array  # FASTSim looks regeneration up on the electric-input grid
-    eff = veh.mc_full_eff_array
-    for j in range(grid.size - 1):
-        e = eff[max(1, j)]
-        if grid[j] * e > charge_budget_kw:
-            return grid[j] * (1.0 - 1e-12)
-        if grid[j + 1] * e > charge_budget_kw:
-            return charge_budget_kw / e
-    return grid[-1] * (1.0 - 1e-12)
+    grid = veh.mc_kw_in_array
+    j = np.searchsorted(veh.mc_regen_end_charge_max, charge_budget_kw, side="right")
+    if j >= grid.size - 1:
+        return grid[-1] * (1.0 - 1e-12)
+    e = veh.mc_full_eff_array[max(1, j)]
+    if grid[j] * e > charge_budget_kw:
+        return grid[j] * (1.0 - 1e-12)
+    return charge_budget_kw / e
 
 
 # --- the step ----------------------------------------------------------------------------------

@@ -230,6 +230,10 @@ class VehicleKernel(NamedTuple):
     mc_kw_out_array: np.ndarray
     mc_kw_in_array: np.ndarray
     mc_full_eff_array: np.ndarray
+    # Running maxima of the motor's draw (charge) at the end of each efficiency segment, for the
+    # action strategy's battery-safe motor limits (physics.safe_drive_kw / safe_regen_kw).
+    mc_drive_end_draw_max: np.ndarray
+    mc_regen_end_charge_max: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -456,8 +460,21 @@ def _vehicle_mass_kg(p: Mapping[str, Any]) -> float:
                  + ess_kg + mc_kg + fc_kg + fs_kg)
 
 
+def _segment_end_maxima(veh: Vehicle) -> tuple[np.ndarray, np.ndarray]:
+    """Per efficiency segment j (FASTSim's lookup uses eff[max(1, j)] on it): the motor's
+    electric draw at the segment's end when driving, its charge when regenerating (looked up on
+    the input grid), each as a running maximum over segments."""
+    eff = veh.mc_full_eff_array
+    seg_eff = eff[np.maximum(1, np.arange(eff.size - 1))]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        drive = np.where(seg_eff > 0, veh.mc_kw_out_array[1:] / seg_eff, np.inf)
+    regen = veh.mc_kw_in_array[1:] * seg_eff
+    return np.maximum.accumulate(drive), np.maximum.accumulate(regen)
+
+
 def _kernel(veh: Vehicle) -> VehicleKernel:
     p = veh.params
+    drive_max, regen_max = _segment_end_maxima(veh)
     return VehicleKernel(
         drag_coef=float(p["drag_coef"]), frontal_area_m2=float(p["frontal_area_m2"]),
         veh_kg=float(veh.veh_kg), veh_cg_m=float(p["veh_cg_m"]),
@@ -489,6 +506,8 @@ def _kernel(veh: Vehicle) -> VehicleKernel:
         mc_kw_out_array=np.ascontiguousarray(veh.mc_kw_out_array, dtype=np.float64),
         mc_kw_in_array=np.ascontiguousarray(veh.mc_kw_in_array, dtype=np.float64),
         mc_full_eff_array=np.ascontiguousarray(veh.mc_full_eff_array, dtype=np.float64),
+        mc_drive_end_draw_max=np.ascontiguousarray(drive_max, dtype=np.float64),
+        mc_regen_end_charge_max=np.ascontiguousarray(regen_max, dtype=np.float64),
     )
 
 

@@ -1,0 +1,25 @@
+# DDPG with prioritized replay and a Monte-Carlo-dropout critic (hev_rl/agent).
+# Networks as in the paper: actor 2 x 100; critic 100-100-50 with dropout before each layer.
+actor_hidden: [100, 100]
+critic_hidden: [100, 100, 50]
+critic_dropout: 0.1
+mc_samples: 20            # stochastic critic passes for the Q mean and spread at evaluation
+gamma: 0.99
+tau: 0.005                # Polyak averaging of the target networks
+actor_lr: 1.0e-3
+critic_lr: 1.0e-3
+batch_size: 128
+buffer_size: 100000
+learning_starts: 500      # steps of uniform random actions before learning starts
+updates_per_step: 1
+reward_scale: 0.01        # the critic learns scaled rewards; Q is reported in reward units
+grad_clip: null           # max gradient norm, or null
+noise:
+  type: gaussian          # gaussian | ou (Ornstein-Uhlenbeck)
+  sigma: 0.1
+  ou_theta: 0.15
+replay:
+  type: prioritized       # prioritized | uniform
+  alpha: 0.6              # priority exponent
+  beta0: 0.4              # importance-weight exponent at the start, annealed to 1
+  eps: 1.0e-6             # added to |TD error|

@@ -1,0 +1,16 @@
+# The RL environment (hev_rl/PowerSplit-v0): one episode is one pass over the drive cycle.
+# Initial SOC: null = FASTSim's start (max_soc for PHEVs, charge-balanced for HEVs), a number,
+# or "cs" for a charge-sustaining start at min_soc + cs_soc_margin.
+init_soc: null
+cs_soc_margin: 0.05
+# Action: the engine's share of the cycle power, a = p_engine / p_cycle in [0, a_max]; the agent
+# acts in u in [-1, 1]. action_map "linear": a = a_max (u + 1) / 2. "deadband": a = a_max max(u, 0),
+# so that the whole lower half of the agent's range means "engine off". An engine asked for a
+# sliver of the demand runs at 10-20 % efficiency, and a tanh actor reaches u = -1 only in the
+# limit: under the linear map "engine off" is a single point that it never quite hits.
+a_max: 1.0
+action_map: deadband
+# Observation scaling: speeds / speed_scale_mps, acceleration / accel_scale_mps2; SOC is
+# mapped to [0, 1] over the vehicle's SOC window.
+speed_scale_mps: 40.0
+accel_scale_mps2: 3.0

@@ -1,0 +1,18 @@
+# The training loop (hev_rl/train.py).
+episodes: 10
+# Continue an interrupted or finished run: train.resume=DIR (its config is reused).
+resume: null
+# Checkpoints after these episodes, plus the last one (final.pt).
+checkpoint_episodes: [1]
+torch_threads: 1          # small networks: one thread is fastest
+progress: true
+# For tests: behave as if Ctrl-C were pressed at this global step.
+interrupt_at_step: null
+# Cycle generator (the paper's section III-A): each training episode runs on a variant of the
+# training cycle; evaluation always uses the cycle itself.
+cycle_augment:
+  enabled: false
+  concat: []              # cycles appended in random order, e.g. [udds, hwfet]
+  crop_min_fraction: 1.0  # < 1: a random window holding at least this share of the samples
+  speed_noise_std_mps: 0.0  # Gaussian noise on moving samples (smoothed), clipped at 0
+  noise_smoothing_s: 5

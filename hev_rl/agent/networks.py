@@ -1,0 +1,82 @@
+"""Actor and Monte-Carlo-dropout critic (the paper: actor 2 x 100; critic 100-100-50 with
+dropout before each layer).
+
+The forward passes call the functional ops directly on the layers' parameters rather than
+through nn.Sequential: with networks this small, the module-call machinery costs more than the
+arithmetic (it was a quarter of a training run's time).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def _linear_stack(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.ModuleList:
+    sizes = [in_dim, *hidden, out_dim]
+    return nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=True))
+
+
+class Actor(nn.Module):
+    """obs -> u in [-1, 1]: ReLU hidden layers, tanh output."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int]):
+        super().__init__()
+        self.layers = _linear_stack(obs_dim, hidden, act_dim)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = obs
+        for layer in self.layers[:-1]:
+            x = torch.relu(F.linear(x, layer.weight, layer.bias))
+        last = self.layers[-1]
+        return torch.tanh(F.linear(x, last.weight, last.bias))
+
+
+def mc_dropout(x: torch.Tensor, p: float) -> torch.Tensor:
+    """Inverted dropout from uniform draws: nn.Dropout's maths, about twice as fast on a CPU
+    (torch's bernoulli_ dominates a small critic's forward pass). The mask is built in place
+    as floats (1/(1-p) where kept, 0 where dropped)."""
+    keep = 1.0 - p
+    return x * torch.rand_like(x).lt_(keep).mul_(1.0 / keep)
+
+
+class Critic(nn.Module):
+    """(obs, u) -> Q, with dropout in front of every hidden layer.
+
+    With dropout active (`set_dropout(True)`), repeated passes are samples of a Monte-Carlo-
+    dropout approximation of the posterior over Q (Gal & Ghahramani, 2016); inactive, the pass
+    is the deterministic (mean-weight) estimate.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], dropout: float):
+        super().__init__()
+        self.layers = _linear_stack(obs_dim + act_dim, hidden, 1)
+        self.dropout = float(dropout)
+        self.dropout_active = True
+
+    def set_dropout(self, active: bool) -> None:
+        self.dropout_active = bool(active)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([obs, action], dim=-1)
+        drop = self.dropout_active and self.dropout > 0
+        for layer in self.layers[:-1]:
+            if drop:
+                x = mc_dropout(x, self.dropout)
+            x = torch.relu(F.linear(x, layer.weight, layer.bias))
+        last = self.layers[-1]
+        return F.linear(x, last.weight, last.bias).squeeze(-1)
+
+
+@torch.no_grad()
+def mc_dropout_q(critic: Critic, obs: torch.Tensor, action: torch.Tensor,
+                 samples: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and standard deviation of Q over `samples` stochastic passes (dropout on)."""
+    was_active = critic.dropout_active
+    critic.set_dropout(True)
+    draws = torch.stack([critic(obs, action) for _ in range(samples)])
+    critic.set_dropout(was_active)
+    return draws.mean(dim=0), draws.std(dim=0)

@@ -1,0 +1,286 @@
+"""The RL environment: the engine/battery power split on our loop, with the Gymnasium API.
+
+State (normalised): SOC over the vehicle's window, the cycle speed and acceleration of the step
+about to be taken, the achieved speed. Action: u in [-1, 1], mapped to the engine's share of the
+cycle power a in [0, a_max] (`env.action_map`). Reward: the paper's (see `conf/reward/paper.yaml`).
+An episode is one pass over the drive cycle; its end is a truncation (the car did not "die"
+there), never a termination.
+
+`PowerSplitEnv` is one run; `PowerSplitVectorEnv` steps many runs at once on the batched loop
+(Gymnasium's vector API, same-step autoreset). Both drive the same `_Runs` core.
+Registered on import of `hev_rl` as `hev_rl/PowerSplit-v0`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from hev_rl.errors import HevRlError
+from hev_rl.sim import physics as P
+from hev_rl.sim.cycle import Cycle
+from hev_rl.sim.run import check_init_soc, default_init_soc
+from hev_rl.sim.vehicle import Vehicle
+
+ENV_ID = "hev_rl/PowerSplit-v0"
+ACTION_MAPS = ("linear", "deadband")
+REWARD_KEYS = ("a1", "a2", "a3", "soc_ref", "beta", "speed_tol_mps")
+
+OBS_LOW = np.array([-1.0, 0.0, -10.0, 0.0], dtype=np.float32)
+OBS_HIGH = np.array([2.0, 5.0, 10.0, 5.0], dtype=np.float32)
+
+CycleSampler = Callable[[np.random.Generator], Cycle]
+
+
+def _defaults(group: str, given: Mapping[str, Any] | None) -> dict[str, Any]:
+    """A config group's default file, updated with what was given."""
+    from omegaconf import OmegaConf
+
+    from hev_rl.config import load_group_config
+
+    names = {"env": "default", "reward": "paper"}
+    base = OmegaConf.to_container(load_group_config(group, names[group]), resolve=True)
+    if given is not None:
+        given = OmegaConf.to_container(given, resolve=True) if not isinstance(given, dict) else given
+        unknown = set(given) - set(base)
+        if unknown:
+            raise HevRlError(f"unknown {group} key(s) {sorted(unknown)}; allowed: {sorted(base)}")
+        base.update(given)
+    return base
+
+
+def check_reward(reward: Mapping[str, Any]) -> dict[str, float]:
+    """Reward coefficients as floats; each must be a finite number >= 0."""
+    checked = {}
+    for key in REWARD_KEYS:
+        try:
+            value = float(reward[key])
+        except (TypeError, ValueError):
+            raise HevRlError(f"reward.{key}={reward[key]!r} is not a number") from None
+        if not np.isfinite(value) or value < 0:
+            raise HevRlError(f"reward.{key}={reward[key]}: must be a finite number >= 0")
+        checked[key] = value
+    return checked
+
+
+def step_reward(rows: np.ndarray, cycle_mps: np.ndarray, dt_s: np.ndarray,
+                coeffs: Mapping[str, float]) -> np.ndarray:
+    """The paper's reward of the steps that produced `rows` (B, N_SIGNALS), per run.
+
+    The energy term is a1 x (fuel power + battery output power) x dt: its episode sum is
+    a1 times the run's total_kwh in kJ.
+    """
+    drawn_kw = rows[:, P.FC_KW_IN] + rows[:, P.ESS_KW_OUT]
+    missed = np.abs(cycle_mps - rows[:, P.MPS_ACH]) > coeffs["speed_tol_mps"]
+    low_soc = (coeffs["soc_ref"] - rows[:, P.SOC]) > coeffs["beta"]
+    return -coeffs["a1"] * drawn_kw * dt_s - coeffs["a2"] * missed - coeffs["a3"] * low_soc
+
+
+def engine_share(u: np.ndarray, a_max: float, action_map: str) -> np.ndarray:
+    """Agent action u in [-1, 1] -> engine power / cycle power in [0, a_max]."""
+    u = np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0)
+    if action_map == "linear":
+        return a_max * (u + 1.0) / 2.0
+    return a_max * np.maximum(u, 0.0)
+
+
+class _Runs:
+    """B independent runs of one vehicle, each over its own cycle, stepped together."""
+
+    def __init__(self, veh: Vehicle, cycle: Cycle, env_cfg: Mapping[str, Any] | None,
+                 reward_cfg: Mapping[str, Any] | None, n_runs: int,
+                 cycle_sampler: CycleSampler | None):
+        if not veh.is_hybrid:
+            raise HevRlError(
+                f"{veh.scenario_name} is a {veh.powertrain} without both an engine and an "
+                "electric drive: there is no power split to learn"
+            )
+        self.veh = veh
+        self.cycle = cycle
+        self.cfg = _defaults("env", env_cfg)
+        self.coeffs = check_reward(_defaults("reward", reward_cfg))
+        if self.cfg["action_map"] not in ACTION_MAPS:
+            raise HevRlError(f"env.action_map={self.cfg['action_map']!r}: allowed "
+                             f"{', '.join(ACTION_MAPS)}")
+        if not float(self.cfg["a_max"]) > 0:
+            raise HevRlError(f"env.a_max={self.cfg['a_max']}: must be > 0")
+        self.cycle_sampler = cycle_sampler
+        self.n_runs = n_runs
+        self.init_soc = self._init_soc(cycle)
+        self.soc_span = veh.max_soc - veh.min_soc
+        self.cycles: list[Cycle] = [cycle] * n_runs
+        self.index = np.zeros(n_runs, dtype=np.int64)
+        self.traces: list[np.ndarray] = [np.empty((len(cycle), P.N_SIGNALS))] * n_runs
+
+    def _init_soc(self, cycle: Cycle) -> float:
+        value = self.cfg["init_soc"]
+        if value is None:
+            return default_init_soc(self.veh, cycle)[0]
+        if value == "cs":
+            return check_init_soc(self.veh, self.veh.min_soc + float(self.cfg["cs_soc_margin"]))
+        return check_init_soc(self.veh, value)
+
+    def reset_run(self, b: int, rng: np.random.Generator) -> None:
+        cyc = self.cycle_sampler(rng) if self.cycle_sampler else self.cycle
+        self.cycles[b] = cyc
+        self.traces[b] = np.empty((len(cyc), P.N_SIGNALS))
+        P.initial_row(self.veh.kernel, self.init_soc, cyc.speed_mps[0], self.traces[b][0])
+        self.index[b] = 0
+
+    def observe(self, b: int) -> np.ndarray:
+        cyc, i = self.cycles[b], int(self.index[b])
+        row = self.traces[b][i]
+        nxt = min(i + 1, len(cyc) - 1)
+        accel = cyc.accel_mps2[nxt] if nxt > i else 0.0
+        return np.array([
+            (row[P.SOC] - self.veh.min_soc) / self.soc_span,
+            cyc.speed_mps[nxt] / self.cfg["speed_scale_mps"],
+            accel / self.cfg["accel_scale_mps2"],
+            row[P.MPS_ACH] / self.cfg["speed_scale_mps"],
+        ], dtype=np.float32)
+
+    def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance every run one step; returns rewards, truncation flags, engine shares."""
+        share = engine_share(np.reshape(u, self.n_runs), float(self.cfg["a_max"]),
+                             self.cfg["action_map"])
+        n = self.n_runs
+        dt, mps, sin_s, cos_s = (np.empty(n) for _ in range(4))
+        prev = np.empty((n, P.N_SIGNALS))
+        for b in range(n):
+            cyc, i = self.cycles[b], int(self.index[b]) + 1
+            dt[b], mps[b] = cyc.time_s[i] - cyc.time_s[i - 1], cyc.speed_mps[i]
+            sin_s[b], cos_s[b] = cyc.sin_slope[i], cyc.cos_slope[i]
+            prev[b] = self.traces[b][i - 1]
+        rows = np.empty_like(prev)
+        P.step_batch(self.veh.kernel, dt, mps, sin_s, cos_s, prev, share, P.ACTION, rows)
+        truncated = np.zeros(n, dtype=bool)
+        for b in range(n):
+            self.index[b] += 1
+            self.traces[b][self.index[b]] = rows[b]
+            truncated[b] = self.index[b] == len(self.cycles[b]) - 1
+        return step_reward(rows, mps, dt, self.coeffs), truncated, share
+
+    def state(self, b: int) -> dict[str, Any]:
+        """What a checkpoint needs to continue run b mid-episode."""
+        cyc = self.cycles[b]
+        return {"index": int(self.index[b]), "traces": self.traces[b].copy(),
+                "cycle": {"name": cyc.name, "time_s": cyc.time_s.copy(),
+                          "speed_mps": cyc.speed_mps.copy(), "grade": cyc.grade.copy()}}
+
+    def restore(self, b: int, state: Mapping[str, Any]) -> None:
+        c = state["cycle"]
+        self.cycles[b] = Cycle(c["name"], c["time_s"], c["speed_mps"], c["grade"])
+        self.traces[b] = np.array(state["traces"])
+        self.index[b] = int(state["index"])
+
+
+class PowerSplitEnv(gym.Env):
+    """One run of the power-split problem (Gymnasium API)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, vehicle: str | int | Vehicle = "prius", cycle: str | Cycle = "wltp_c3",
+                 env_cfg: Mapping[str, Any] | None = None,
+                 reward_cfg: Mapping[str, Any] | None = None,
+                 cycle_sampler: CycleSampler | None = None):
+        from hev_rl.simulate import resolve_cycle, resolve_vehicle
+
+        self.runs = _Runs(resolve_vehicle(vehicle), resolve_cycle(cycle), env_cfg, reward_cfg, 1,
+                          cycle_sampler)
+        self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self._started = False
+
+    @property
+    def vehicle(self) -> Vehicle:
+        return self.runs.veh
+
+    @property
+    def current_cycle(self) -> Cycle:
+        return self.runs.cycles[0]
+
+    @property
+    def traces(self) -> np.ndarray:
+        """Rows of the episode so far (index 0 is the initial state)."""
+        return self.runs.traces[0][: self.runs.index[0] + 1]
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.runs.reset_run(0, self.np_random)
+        self._started = True
+        return self.runs.observe(0), {"cycle": self.current_cycle.name}
+
+    def step(self, action):
+        if not self._started:
+            raise HevRlError("call reset() before step()")
+        rewards, truncated, share = self.runs.step(np.asarray(action, dtype=np.float64))
+        row = self.runs.traces[0][self.runs.index[0]]
+        info = {"engine_share": float(share[0]), "fc_kw_out": float(row[P.FC_KW_OUT]),
+                "speed_miss_mps": float(abs(self.current_cycle.speed_mps[self.runs.index[0]]
+                                            - row[P.MPS_ACH]))}
+        if truncated[0]:
+            self._started = False
+        return self.runs.observe(0), float(rewards[0]), False, bool(truncated[0]), info
+
+    def get_state(self) -> dict[str, Any]:
+        return {"run": self.runs.state(0), "started": self._started,
+                "np_random": self.np_random.bit_generator.state}
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        self.runs.restore(0, state["run"])
+        self._started = bool(state["started"])
+        self.np_random.bit_generator.state = state["np_random"]
+
+
+class PowerSplitVectorEnv(VectorEnv):
+    """N runs stepped at once on the batched loop; a run that reaches its cycle's end is reset
+    in the same step (its last observation is in infos["final_obs"])."""
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int = 4, vehicle: str | int | Vehicle = "prius",
+                 cycle: str | Cycle = "wltp_c3", env_cfg: Mapping[str, Any] | None = None,
+                 reward_cfg: Mapping[str, Any] | None = None,
+                 cycle_sampler: CycleSampler | None = None):
+        from hev_rl.simulate import resolve_cycle, resolve_vehicle
+
+        self.num_envs = int(num_envs)
+        self.runs = _Runs(resolve_vehicle(vehicle), resolve_cycle(cycle), env_cfg, reward_cfg,
+                          self.num_envs, cycle_sampler)
+        self.single_observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
+                                                              self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._np_random, self._np_random_seed = gym.utils.seeding.np_random(seed)
+        for b in range(self.num_envs):
+            self.runs.reset_run(b, self.np_random)
+        return self._observations(), {}
+
+    def _observations(self) -> np.ndarray:
+        return np.stack([self.runs.observe(b) for b in range(self.num_envs)])
+
+    def step(self, actions):
+        rewards, truncated, share = self.runs.step(np.asarray(actions, dtype=np.float64))
+        infos: dict[str, Any] = {"engine_share": share}
+        if truncated.any():
+            infos["final_obs"] = self._observations()
+            infos["_final_obs"] = truncated.copy()
+            for b in np.flatnonzero(truncated):
+                self.runs.reset_run(int(b), self.np_random)
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        return self._observations(), rewards, terminated, truncated, infos
+
+
+def register() -> None:
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="hev_rl.env:PowerSplitEnv",
+                     vector_entry_point="hev_rl.env:PowerSplitVectorEnv")

@@ -1,0 +1,71 @@
+"""The cycle generator (the paper's section III-A): noisy, concatenated or cropped variants of a
+standard cycle, so that a policy sees more than one trace while it trains."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from hev_rl.errors import HevRlError
+from hev_rl.sim.cycle import Cycle, load_cycle, validate_trace
+
+
+def concat_cycles(parts: list[Cycle], name: str) -> Cycle:
+    """Cycles one after another; each later part's first sample is dropped (it joins at rest)."""
+    times, speeds, grades = [parts[0].time_s], [parts[0].speed_mps], [parts[0].grade]
+    for part in parts[1:]:
+        offset = times[-1][-1] - part.time_s[0]
+        times.append(part.time_s[1:] + offset)
+        speeds.append(part.speed_mps[1:])
+        grades.append(part.grade[1:])
+    return Cycle(name, np.concatenate(times), np.concatenate(speeds), np.concatenate(grades))
+
+
+def crop_cycle(cyc: Cycle, start: int, stop: int) -> Cycle:
+    """Samples [start, stop) of a cycle, with its time shifted to start at 0."""
+    return Cycle(f"{cyc.name}[{start}:{stop}]", cyc.time_s[start:stop] - cyc.time_s[start],
+                 cyc.speed_mps[start:stop], cyc.grade[start:stop])
+
+
+def add_speed_noise(cyc: Cycle, std_mps: float, smoothing: int, rng: np.random.Generator) -> Cycle:
+    """Smoothed Gaussian noise on the moving samples; stops stay stops, speeds stay >= 0."""
+    noise = rng.normal(0.0, std_mps, len(cyc))
+    if smoothing > 1:
+        noise = np.convolve(noise, np.ones(smoothing) / smoothing, mode="same")
+    moving = cyc.speed_mps > 0
+    speed = np.where(moving, np.maximum(cyc.speed_mps + noise, 0.0), 0.0)
+    return Cycle(f"{cyc.name}+noise", cyc.time_s, speed, cyc.grade)
+
+
+def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
+                       ) -> Callable[[np.random.Generator], Cycle] | None:
+    """A function rng -> training cycle per `train.cycle_augment`, or None when disabled."""
+    if not cfg.get("enabled"):
+        return None
+    extra = [load_cycle(name) for name in (cfg.get("concat") or [])]
+    crop_min = float(cfg.get("crop_min_fraction", 1.0))
+    noise_std = float(cfg.get("speed_noise_std_mps", 0.0))
+    smoothing = int(cfg.get("noise_smoothing_s", 1))
+    if not 0 < crop_min <= 1:
+        raise HevRlError(f"train.cycle_augment.crop_min_fraction={crop_min}: must be in (0, 1]")
+    if noise_std < 0:
+        raise HevRlError(f"train.cycle_augment.speed_noise_std_mps={noise_std}: must be >= 0")
+
+    def sample(rng: np.random.Generator) -> Cycle:
+        cyc = base
+        if extra:
+            order = rng.permutation(len(extra))
+            cyc = concat_cycles([base] + [extra[k] for k in order], f"{base.name}+concat")
+        if crop_min < 1:
+            n = len(cyc)
+            length = int(rng.integers(max(2, int(np.ceil(crop_min * n))), n + 1))
+            start = int(rng.integers(0, n - length + 1))
+            cyc = crop_cycle(cyc, start, start + length)
+        if noise_std > 0:
+            cyc = add_speed_noise(cyc, noise_std, smoothing, rng)
+        validate_trace(cyc.name, cyc.time_s, cyc.speed_mps, cyc.grade)
+        return cyc
+
+    return sample

@@ -1,0 +1,323 @@
+"""`hev-rl train`: DDPG with prioritized replay on one vehicle and one training cycle.
+
+The loop, top to bottom: seed everything from `cfg.seed`; build the environment (training cycle,
+or the cycle generator's variants), the agent and the replay buffer; then step, store, learn
+(from `agent.learning_starts` on), and at the end of every episode evaluate the deterministic
+policy on the training cycle, append a row to metrics.csv and checkpoint. Ctrl-C stops cleanly
+with a checkpoint of the exact state; `train.resume=DIR` continues it, step for step as if it had
+not stopped.
+
+Run folder: config.yaml, metrics.csv, checkpoints/{episode_1,last,final}.pt, learning_curve.png,
+evaluation.png (RL against rule-based on the training cycle), eval_traces.csv.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from hev_rl import runs
+from hev_rl.agent.ddpg import DDPG
+from hev_rl.agent.noise import GaussianNoise, OrnsteinUhlenbeckNoise
+from hev_rl.agent.replay import PrioritizedReplayBuffer, ReplayBuffer
+from hev_rl.checkpoint import load_checkpoint, save_checkpoint, to_numpy
+from hev_rl.config import to_yaml, vehicle_from_config
+from hev_rl.env import PowerSplitEnv
+from hev_rl.errors import HevRlError
+from hev_rl.evaluate import evaluate_policy
+from hev_rl.sim.augment import make_cycle_sampler
+from hev_rl.sim.cycle import cycle_from_config
+
+OBS_DIM, ACT_DIM = 4, 1
+METRIC_COLUMNS = ["episode", "train_return", "total_kwh", "fuel_kwh", "ess_kwh", "final_soc",
+                  "max_speed_miss_mps", "wall_s", "soc_corrected_fuel_kwh", "eval_return",
+                  "q_mean", "q_std", "env_steps", "updates"]
+# Keys that may change when a run is resumed; anything else is the run's identity.
+RESUMABLE_KEYS = ("train.episodes", "train.progress", "train.torch_threads",
+                  "train.interrupt_at_step", "train.resume")
+
+
+class TrainingInterrupted(Exception):
+    """Ctrl-C during training: the state is saved; carries the run folder."""
+
+    def __init__(self, run_dir: Path, episode: int, step: int):
+        super().__init__(f"interrupted in episode {episode} at step {step}")
+        self.run_dir, self.episode, self.step = run_dir, episode, step
+
+
+@dataclass
+class LoopState:
+    episode: int = 1               # the episode being run (1-based)
+    step: int = 0                  # steps taken in it
+    total_steps: int = 0
+    episode_return: float = 0.0
+    wall_s: float = 0.0            # training wall time before this session
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    needs_reset: bool = True
+
+
+def make_buffer(agent_cfg: Any, seed: np.random.SeedSequence) -> ReplayBuffer:
+    replay = agent_cfg.replay
+    if replay.type == "uniform":
+        return ReplayBuffer(int(agent_cfg.buffer_size), OBS_DIM, ACT_DIM, seed)
+    if replay.type == "prioritized":
+        return PrioritizedReplayBuffer(int(agent_cfg.buffer_size), OBS_DIM, ACT_DIM, seed,
+                                       replay.alpha, replay.beta0, replay.eps)
+    raise HevRlError(f"agent.replay.type={replay.type!r}: allowed prioritized, uniform")
+
+
+def make_noise(agent_cfg: Any, rng: np.random.Generator):
+    noise = agent_cfg.noise
+    if noise.type == "gaussian":
+        return GaussianNoise(noise.sigma, ACT_DIM, rng)
+    if noise.type == "ou":
+        return OrnsteinUhlenbeckNoise(noise.sigma, noise.ou_theta, ACT_DIM, rng)
+    raise HevRlError(f"agent.noise.type={noise.type!r}: allowed gaussian, ou")
+
+
+def check_train_config(cfg: DictConfig) -> None:
+    """Values the composition cannot check: ranges and types of the agent and loop settings."""
+    a, t = cfg.agent, cfg.train
+
+    def positive(name: str, value: Any, integer: bool = False) -> None:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+        if not ok or (integer and int(value) != value):
+            kind = "a positive integer" if integer else "a number > 0"
+            raise HevRlError(f"{name}={value!r}: must be {kind}")
+
+    positive("train.episodes", t.episodes, integer=True)
+    for key in ("batch_size", "buffer_size", "updates_per_step", "mc_samples"):
+        positive(f"agent.{key}", a[key], integer=True)
+    for key in ("actor_lr", "critic_lr", "reward_scale"):
+        positive(f"agent.{key}", a[key])
+    if not (isinstance(a.learning_starts, int) and a.learning_starts >= 0):
+        raise HevRlError(f"agent.learning_starts={a.learning_starts!r}: must be an integer >= 0")
+    if not 0 < a.gamma <= 1:
+        raise HevRlError(f"agent.gamma={a.gamma}: must be in (0, 1]")
+    if not 0 < a.tau <= 1:
+        raise HevRlError(f"agent.tau={a.tau}: must be in (0, 1]")
+    if not 0 <= a.critic_dropout < 1:
+        raise HevRlError(f"agent.critic_dropout={a.critic_dropout}: must be in [0, 1)")
+    if a.noise.sigma < 0:
+        raise HevRlError(f"agent.noise.sigma={a.noise.sigma}: must be >= 0")
+    if a.replay.type == "prioritized":
+        if a.replay.alpha < 0 or not 0 <= a.replay.beta0 <= 1 or a.replay.eps <= 0:
+            raise HevRlError("agent.replay: need alpha >= 0, 0 <= beta0 <= 1, eps > 0")
+    for ep in t.checkpoint_episodes or []:
+        positive("train.checkpoint_episodes[]", ep, integer=True)
+
+
+def resume_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
+    """The config of the run in cfg.train.resume, with only the resumable keys taken from cfg."""
+    run_dir = Path(cfg.train.resume)
+    saved_path = run_dir / "config.yaml"
+    if not saved_path.is_file():
+        raise HevRlError(f"train.resume={run_dir}: no config.yaml there; is it a training run?")
+    if not (run_dir / "checkpoints" / "last.pt").is_file():
+        raise HevRlError(f"train.resume={run_dir}: no checkpoints/last.pt to continue from")
+    for override in overrides:
+        key = override.split("=", 1)[0].lstrip("+~")
+        if key not in RESUMABLE_KEYS:
+            raise HevRlError(
+                f"{override!r}: when resuming only {', '.join(RESUMABLE_KEYS[:-1])} may change; "
+                f"the run's own config is {saved_path}"
+            )
+    saved = OmegaConf.load(saved_path)
+    for key in RESUMABLE_KEYS:
+        OmegaConf.update(saved, key, OmegaConf.select(cfg, key), merge=False)
+    saved.run_dir = str(run_dir)
+    return saved
+
+
+def train(cfg: DictConfig, overrides: list[str] | None = None) -> Path:
+    """Train per `cfg`; returns the run folder. Raises TrainingInterrupted on Ctrl-C."""
+    resuming = bool(cfg.train.resume)
+    if resuming:
+        cfg = resume_config(cfg, list(overrides or []))
+    check_train_config(cfg)
+    torch.set_num_threads(int(cfg.train.torch_threads))
+    veh = vehicle_from_config(cfg.vehicle)
+    cyc = cycle_from_config(cfg.cycle)
+    env_cfg = OmegaConf.to_container(cfg.env, resolve=True)
+    reward_cfg = OmegaConf.to_container(cfg.reward, resolve=True)
+    sampler = make_cycle_sampler(cyc, OmegaConf.to_container(cfg.train.cycle_augment))
+    env = PowerSplitEnv(veh, cyc, env_cfg, reward_cfg, sampler)
+
+    if resuming:
+        run_dir = Path(cfg.run_dir)
+    else:
+        run_dir = Path(cfg.run_dir) if cfg.run_dir else runs.default_run_dir(
+            "train", cfg.vehicle.get("name") or veh.label, cyc.name, f"s{cfg.seed}")
+        runs.check_new_run_dir(run_dir)
+        (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+        cfg.run_dir = str(run_dir)
+        runs.write_atomic(run_dir / "config.yaml", to_yaml(cfg))
+
+    # Seeding, in one place: torch (initial weights, dropout), then one child generator each
+    # for the replay buffer, the exploration noise and the environment.
+    torch.manual_seed(int(cfg.seed))
+    buffer_seed, noise_seed, env_seed = np.random.SeedSequence(int(cfg.seed)).spawn(3)
+    agent = DDPG(OBS_DIM, ACT_DIM, cfg.agent)
+    buffer = make_buffer(cfg.agent, buffer_seed)
+    noise_rng = np.random.default_rng(noise_seed)
+    noise = make_noise(cfg.agent, noise_rng)
+    first_reset_seed = int(env_seed.generate_state(1)[0])
+
+    loop = LoopState()
+    if resuming:
+        loop = _restore(run_dir / "checkpoints" / "last.pt", veh, agent, buffer, noise, noise_rng,
+                        env)
+    rule = _rule_baseline(veh, cyc, env)
+    steps_per_episode = len(cyc) - 1
+    planned_steps = int(cfg.train.episodes) * steps_per_episode
+    learning_starts = int(cfg.agent.learning_starts)
+    batch_size = int(cfg.agent.batch_size)
+    session_start = time.perf_counter()
+    bar = _progress(cfg, planned_steps, loop.total_steps)
+
+    def wall_s() -> float:
+        return loop.wall_s + time.perf_counter() - session_start
+
+    def checkpoint(path: Path) -> None:
+        save_checkpoint(path, {
+            "vehicle": veh.describe(), "config": OmegaConf.to_container(cfg, resolve=True),
+            "agent": agent.state_dict(), "buffer": buffer.state_dict(),
+            "noise": noise.state_dict(), "noise_rng": noise_rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(), "env": env.get_state(),
+            "loop": {"episode": loop.episode, "step": loop.step, "total_steps": loop.total_steps,
+                     "episode_return": loop.episode_return, "wall_s": wall_s(),
+                     "rows": loop.rows, "needs_reset": loop.needs_reset},
+        })
+
+    obs = env.runs.observe(0) if not loop.needs_reset else None
+    interrupt_at = cfg.train.interrupt_at_step
+    last_eval = None
+    try:
+        while loop.episode <= int(cfg.train.episodes):
+            if loop.needs_reset:
+                obs, _ = env.reset(seed=first_reset_seed if loop.total_steps == 0 else None)
+                noise.reset()
+                loop.needs_reset = False
+            if loop.total_steps < learning_starts:
+                u = noise_rng.uniform(-1.0, 1.0, ACT_DIM)
+            else:
+                u = np.clip(agent.act(obs)[0] + noise(), -1.0, 1.0)
+            next_obs, reward, terminated, truncated, _ = env.step(u)
+            buffer.add(obs, u, reward, next_obs, terminated)
+            obs = next_obs
+            loop.step += 1
+            loop.total_steps += 1
+            loop.episode_return += reward
+            if loop.total_steps >= learning_starts and len(buffer) >= batch_size:
+                for _ in range(int(cfg.agent.updates_per_step)):
+                    batch = buffer.sample(batch_size, progress=loop.total_steps / planned_steps)
+                    out = agent.update(batch)
+                    buffer.update_priorities(batch.index, out["td_error"])
+            bar.update(1)
+            if interrupt_at is not None and loop.total_steps == int(interrupt_at):
+                raise KeyboardInterrupt
+            if terminated or truncated:
+                ev = evaluate_policy(agent, veh, cyc, env_cfg, reward_cfg)
+                row = {"episode": loop.episode, "train_return": loop.episode_return,
+                       **{k: ev.result.metrics[k] for k in ("total_kwh", "fuel_kwh", "ess_kwh",
+                                                            "final_soc", "max_speed_miss_mps")},
+                       "wall_s": wall_s(),
+                       "soc_corrected_fuel_kwh": ev.result.soc_corrected_fuel_kwh,
+                       "eval_return": ev.episode_return, "q_mean": ev.q_mean, "q_std": ev.q_std,
+                       "env_steps": loop.total_steps, "updates": agent.updates}
+                loop.rows.append(row)
+                runs.write_frame(run_dir / "metrics.csv", pd.DataFrame(loop.rows,
+                                                                       columns=METRIC_COLUMNS))
+                bar.set_postfix_str(f"ep {loop.episode}: {ev.result.total_kwh:.3f} kWh "
+                                    f"(rule {rule.total_kwh:.3f}), miss "
+                                    f"{ev.result.max_speed_miss_mps:.2f} m/s")
+                episode_done = loop.episode
+                loop.episode += 1
+                loop.step = 0
+                loop.episode_return = 0.0
+                loop.needs_reset = True
+                checkpoint(run_dir / "checkpoints" / "last.pt")
+                if episode_done in list(cfg.train.checkpoint_episodes or []):
+                    shutil.copyfile(run_dir / "checkpoints" / "last.pt",
+                                    run_dir / "checkpoints" / f"episode_{episode_done}.pt")
+                last_eval = ev
+    except KeyboardInterrupt:
+        bar.close()
+        checkpoint(run_dir / "checkpoints" / "last.pt")
+        raise TrainingInterrupted(run_dir, loop.episode, loop.step) from None
+    bar.close()
+    shutil.copyfile(run_dir / "checkpoints" / "last.pt", run_dir / "checkpoints" / "final.pt")
+    if loop.rows:
+        if last_eval is None:  # resumed after the last episode: evaluate again
+            last_eval = evaluate_policy(agent, veh, cyc, env_cfg, reward_cfg)
+        _write_figures(run_dir, loop.rows, last_eval.result, rule, veh, cyc)
+    return run_dir
+
+
+def _rule_baseline(veh, cyc, env: PowerSplitEnv):
+    from hev_rl.simulate import simulate
+
+    return simulate(veh, cyc, "rule", init_soc=env.runs.init_soc)
+
+
+def _progress(cfg: DictConfig, total: int, done: int):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=done, unit="step", disable=not cfg.train.progress,
+                desc=f"train {cfg.vehicle.get('name') or cfg.vehicle.db_id}", dynamic_ncols=True,
+                mininterval=0.5)
+
+
+def _restore(path: Path, veh, agent: DDPG, buffer: ReplayBuffer, noise, noise_rng, env
+             ) -> LoopState:
+    state = load_checkpoint(path, veh.describe())
+    agent.load_state_dict(state["agent"])
+    buffer.load_state_dict(to_numpy(state["buffer"]))
+    noise.load_state_dict(to_numpy(state["noise"]))
+    noise_rng.bit_generator.state = state["noise_rng"]
+    torch.set_rng_state(state["torch_rng"])
+    env_state = to_numpy(state["env"])
+    env.reset(seed=0)  # create the env's generator, then overwrite everything
+    env.set_state(env_state)
+    loop = state["loop"]
+    return LoopState(episode=int(loop["episode"]), step=int(loop["step"]),
+                     total_steps=int(loop["total_steps"]),
+                     episode_return=float(loop["episode_return"]), wall_s=float(loop["wall_s"]),
+                     rows=[{k: (v.item() if hasattr(v, "item") else v) for k, v in r.items()}
+                           for r in loop["rows"]],
+                     needs_reset=bool(loop["needs_reset"]))
+
+
+def _write_figures(run_dir: Path, rows, final_result, rule, veh, cyc) -> None:
+    import matplotlib.pyplot as plt
+
+    from hev_rl.report import plot_runs
+
+    frame = pd.DataFrame(rows)
+    fig, (ax_energy, ax_miss) = plt.subplots(1, 2, figsize=(11, 4))
+    ax_energy.plot(frame["episode"], frame["total_kwh"], "o-", color="tab:blue", label="RL (eval)")
+    ax_energy.axhline(rule.total_kwh, color="tab:red", ls="--", label="rule-based")
+    ax_energy.set_xlabel("episode")
+    ax_energy.set_ylabel("total energy (kWh)")
+    ax_energy.legend()
+    ax_energy.grid(alpha=0.3)
+    ax_miss.plot(frame["episode"], frame["max_speed_miss_mps"], "o-", color="tab:gray")
+    ax_miss.axhline(rule.max_speed_miss_mps, color="tab:red", ls="--")
+    ax_miss.set_xlabel("episode")
+    ax_miss.set_ylabel("max speed miss (m/s)")
+    ax_miss.grid(alpha=0.3)
+    fig.suptitle(f"{veh.scenario_name}, trained on {cyc.name}")
+    fig.tight_layout()
+    runs.save_figure(fig, run_dir / "learning_curve.png")
+    runs.save_figure(plot_runs({"rl": final_result, "rule": rule},
+                               f"{veh.scenario_name} on {cyc.name}: RL (final) vs rule-based"),
+                     run_dir / "evaluation.png")
+    runs.write_frame(run_dir / "eval_traces.csv", final_result.to_frame())

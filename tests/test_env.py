@@ -1,0 +1,113 @@
+"""The environment: Gymnasium API, reward, action map, observation, vector form."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import hev_rl  # noqa: F401  (registers the environment)
+from hev_rl.env import ENV_ID, PowerSplitEnv, PowerSplitVectorEnv, engine_share
+from hev_rl.errors import HevRlError
+from hev_rl.sim import physics as P
+
+
+def test_gymnasium_env_checker_passes():
+    check_env(gym.make(ENV_ID).unwrapped, skip_render_check=True)
+    check_env(gym.make(ENV_ID, vehicle="volt", cycle="udds",
+                       env_cfg={"init_soc": "cs", "action_map": "linear"}).unwrapped,
+              skip_render_check=True)
+
+
+def test_episode_is_one_pass_ending_in_truncation_and_energy_term_sums_to_total():
+    env = PowerSplitEnv("prius", "udds", reward_cfg={"a2": 0.0, "a3": 0.0})
+    obs, _ = env.reset(seed=0)
+    total_reward, steps = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, _ = env.step(np.array([-1.0]))
+        total_reward += reward
+        steps += 1
+        assert not terminated
+        if truncated:
+            break
+    assert steps == len(env.current_cycle) - 1
+    traces = env.traces
+    total_kwh = (np.sum(traces[:, P.FC_KW_IN] * env.current_cycle.dt_s)
+                 + np.sum(traces[:, P.ESS_KW_OUT] * env.current_cycle.dt_s)) / 3600
+    # with a2 = a3 = 0 the return is -a1 x total energy in kJ
+    assert total_reward == pytest.approx(-1.5 * total_kwh * 3600, rel=1e-12)
+    with pytest.raises(HevRlError, match="reset"):
+        env.step(np.array([0.0]))
+
+
+def test_reward_penalties():
+    env = PowerSplitEnv("prius", "udds", env_cfg={"init_soc": "cs"},
+                        reward_cfg={"a1": 0.0, "a2": 10.0, "a3": 0.1, "beta": 0.1})
+    env.reset(seed=0)
+    rewards = []
+    for _ in range(300):  # all-electric from min_soc + 0.05: the battery empties, the car stalls
+        rewards.append(env.step(np.array([-1.0]))[1])
+    traces = env.traces[1:]
+    missed = np.abs(env.current_cycle.speed_mps[1:301] - traces[:, P.MPS_ACH]) > 0.01
+    low = (0.65 - traces[:, P.SOC]) > 0.1
+    assert missed.any() and low.all()
+    np.testing.assert_allclose(rewards, -10.0 * missed - 0.1 * low)
+
+
+def test_action_maps():
+    u = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
+    np.testing.assert_allclose(engine_share(u, 1.0, "linear"), [0, 0.25, 0.5, 0.75, 1.0])
+    np.testing.assert_allclose(engine_share(u, 2.0, "deadband"), [0, 0, 0, 1.0, 2.0])
+    np.testing.assert_allclose(engine_share(np.array([3.0]), 1.0, "linear"), [1.0])  # clipped
+
+
+def test_observation_is_the_next_step_of_the_cycle_and_normalised():
+    env = PowerSplitEnv("volt", "udds")
+    obs, _ = env.reset(seed=0)
+    cyc = env.current_cycle
+    for _ in range(30):
+        obs, *_ = env.step(np.array([-1.0]))
+    i = 30
+    row = env.traces[i]
+    veh = env.vehicle
+    np.testing.assert_allclose(obs, [(row[P.SOC] - veh.min_soc) / (veh.max_soc - veh.min_soc),
+                                     cyc.speed_mps[i + 1] / 40.0,
+                                     (cyc.speed_mps[i + 1] - cyc.speed_mps[i]) / 3.0,
+                                     row[P.MPS_ACH] / 40.0], rtol=1e-6)
+
+
+def test_vector_env_steps_runs_like_single_envs_and_autoresets():
+    actions = np.random.default_rng(0).uniform(-1, 1, (3, 800))
+    vec = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point",
+                       cycle="hwfet")
+    assert isinstance(vec.unwrapped, PowerSplitVectorEnv)
+    vec.reset(seed=0)
+    singles = [PowerSplitEnv(cycle="hwfet") for _ in range(3)]
+    for env in singles:
+        env.reset(seed=0)
+    steps = len(singles[0].current_cycle) - 1
+    for t in range(steps):
+        obs, rewards, term, trunc, infos = vec.step(actions[:, t:t + 1])
+        for b, env in enumerate(singles):
+            o, r, _, tr, _ = env.step(actions[b, t:t + 1])
+            assert r == rewards[b]
+            assert tr == trunc[b]
+            if not tr:
+                np.testing.assert_array_equal(o, obs[b])
+            else:
+                np.testing.assert_array_equal(o, infos["final_obs"][b])
+    assert trunc.all() and not term.any()
+    assert vec.unwrapped.runs.index.tolist() == [0, 0, 0]  # reset in the same step
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"reward_cfg": {"a1": -1.0}}, r"reward.a1=-1.0: must be a finite number >= 0"),
+    ({"reward_cfg": {"a9": 1.0}}, r"unknown reward key\(s\) \['a9'\]"),
+    ({"env_cfg": {"action_map": "log"}}, "env.action_map='log': allowed linear, deadband"),
+    ({"env_cfg": {"init_soc": 0.1}}, "init_soc=0.1 is outside"),
+    ({"vehicle": 17}, "BEV without both an engine and an electric drive"),
+])
+def test_bad_environment_settings(kwargs, message):
+    with pytest.raises(HevRlError, match=message):
+        PowerSplitEnv(**kwargs)
