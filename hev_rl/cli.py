@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import json
 import sys
+from pathlib import Path
 
 import typer
 
@@ -78,6 +79,39 @@ def simulate(overrides: list[str] | None = OVERRIDES,
 
 @app.command()
 @user_errors
+def optimal(overrides: list[str] | None = OVERRIDES,
+            as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON."),
+            show_cfg: bool = CFG) -> None:
+    """Optimal benchmark on the same loop: dynamic programming (global optimum) or ECMS.
+
+    Examples: hev-rl optimal vehicle=prius cycle=wltp_c3;
+    hev-rl optimal method=ecms init_soc=cs --json (charge sustaining from min_soc + 0.05)
+    """
+    from hev_rl.optimal.command import optimal_from_config
+    from hev_rl.report import metrics_table
+
+    cfg = _compose("optimal", overrides, show_cfg)
+    result, run_dir = optimal_from_config(cfg)
+    if as_json:
+        typer.echo(json.dumps({**result.summary(), "run_dir": str(run_dir)}, indent=2))
+        return
+    charge = "charge sustaining" if result.charge_sustaining else "charge depleting"
+    typer.echo(f"{result.vehicle.scenario_name} on {result.cycle.name}, {result.strategy}, "
+               f"{charge} (minimising {result.objective})")
+    typer.echo(metrics_table(result))
+    if result.estimate_kwh is not None:
+        gap = "" if result.estimate_gap is None else f" ({100 * result.estimate_gap:+.3f} %)"
+        typer.echo(f"DP estimate {result.estimate_kwh:.4f} kWh; simulated "
+                   f"{result.objective_kwh + result.penalty_kwh:.4f} kWh{gap}; solved in "
+                   f"{result.solve_s:.1f} s")
+    if result.equivalence_factor is not None:
+        typer.echo(f"ECMS equivalence factor s = {result.equivalence_factor:.4f}"
+                   + ("" if result.ecms_on_target else "; the SOC target was not reached"))
+    typer.echo(str(run_dir))
+
+
+@app.command()
+@user_errors
 def train(overrides: list[str] | None = OVERRIDES, show_cfg: bool = CFG) -> None:
     """Train a DDPG agent (prioritized replay, MC-dropout critic) on one vehicle and cycle.
 
@@ -103,6 +137,63 @@ def train(overrides: list[str] | None = OVERRIDES, show_cfg: bool = CFG) -> None
                "wall_s"]
     typer.echo(format_table(metrics[columns].to_dict("records"), columns))
     typer.echo(str(run_dir))
+
+
+@app.command()
+@user_errors
+def transfer(
+    cycles: str = typer.Option("udds,hwfet,nedc,us06", "--cycles",
+                               help="Comma-separated cycles: config names, FASTSim files or CSVs."),
+    run: Path | None = typer.Option(None, "--run", help="Training run folder (default: the "
+                                    "latest finished run under outputs/train)."),
+    optimal: bool = typer.Option(False, "--optimal/--no-optimal",
+                                 help="Also DP and ECMS on each cycle, and RL's share of the optimum."),
+) -> None:
+    """Transfer test: a trained run's policies and the rule-based strategy on other cycles.
+
+    Evaluates the episode-1 and final checkpoints and the rule-based strategy on the training
+    cycle and each listed cycle; writes transfer.csv and transfer.png into the run folder.
+    """
+    from hev_rl.report import format_table
+    from hev_rl.transfer import latest_run
+    from hev_rl.transfer import transfer as run_transfer
+
+    run_dir = run or latest_run()
+    names = [c.strip() for c in cycles.split(",") if c.strip()]
+    frame, _ = run_transfer(run_dir, names, optimal=optimal)
+    typer.echo(format_table(frame.to_dict("records"), list(frame.columns)))
+    typer.echo(str(Path(run_dir) / "transfer.csv"))
+
+
+@app.command()
+@user_errors
+def tune(overrides: list[str] | None = OVERRIDES, show_cfg: bool = CFG) -> None:
+    """Bayesian optimisation (Optuna TPE) of the reward coefficients a1, a2, a3, beta.
+
+    Each trial trains as `hev-rl train` would and is scored on the validation cycles.
+    Examples: hev-rl tune tune.n_trials=20; hev-rl tune tune.n_jobs=2;
+    hev-rl tune tune.storage=postgresql://user:pw@host/db (several machines, one study).
+    The study folder (trials.csv, best_reward.yaml, figures) is the last line printed.
+    """
+    import optuna
+
+    from hev_rl.tune import load_study, run_folder, trials_frame
+    from hev_rl.tune import tune as run_tune
+
+    cfg = _compose("tune", overrides, show_cfg)
+    folder = run_tune(cfg)
+    study = load_study(cfg)
+    frame = trials_frame(study)
+    counts = frame.state.value_counts().to_dict() if len(frame) else {}
+    typer.echo(f"study {cfg.tune.study_name!r}: {len(frame)} trials: "
+               + ", ".join(f"{n} {s.lower()}" for s, n in counts.items()))
+    complete = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
+    if complete and len(study.directions) == 1:
+        best = study.best_trial
+        typer.echo(f"best: trial {best.number}, objective {best.value:.4f}, "
+                   + ", ".join(f"{k}={v:.4g}" for k, v in best.params.items())
+                   + f"; train with: hev-rl train reward={run_folder(cfg) / 'best_reward.yaml'}")
+    typer.echo(str(folder))
 
 
 @app.command()

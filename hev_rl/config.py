@@ -93,11 +93,28 @@ def rewrite_overrides(overrides: Sequence[str]) -> list[str]:
                 f"{', '.join(cycle_names())}, a FASTSim cycle ({', '.join(fastsim_cycle_names())})"
                 ", or a CSV path"
             )
+        if bare == "reward" and (value.endswith((".yaml", ".yml")) or Path(value).is_file()):
+            # a reward config file, e.g. the best_reward.yaml that `hev-rl tune` writes
+            result += [f"reward.{k}={v}" for k, v in _reward_file(value).items()]
+            continue
         if key.startswith("vehicle.") and key.count(".") == 1 and key.split(".")[1] not in _VEHICLE_KEYS:
             result.append(f"++{key}={value}")
             continue
         result.append(override)
     return result
+
+
+def _reward_file(path: str) -> dict[str, Any]:
+    file = Path(path)
+    if not file.is_file():
+        raise HevRlError(f"reward={path}: no such file (give a conf/reward name or a YAML file)")
+    try:
+        values = OmegaConf.to_container(OmegaConf.load(file), resolve=True)
+    except Exception as exc:
+        raise HevRlError(f"reward={path}: not a readable YAML mapping ({type(exc).__name__})") from None
+    if not isinstance(values, dict):
+        raise HevRlError(f"reward={path}: not a YAML mapping of coefficients")
+    return values
 
 
 def compose(config_name: str, overrides: Sequence[str] = ()) -> DictConfig:
@@ -128,7 +145,9 @@ def _one_line(exc: Exception) -> str:
         key = message.split("'")[1] if "'" in message else message
         return f"unknown config key {key!r}: check the spelling, or list the keys with --cfg"
     if "Could not find" in message:
-        options = [ln for ln in lines[1:] if not ln.endswith(":")]
+        # Hydra lists the group's options after "Available options in '<group>':"
+        starts = [k for k, ln in enumerate(lines) if ln.startswith("Available options")]
+        options = [ln for ln in lines[starts[0] + 1:] if not ln.endswith(":")] if starts else []
         return f"{message}; allowed: {', '.join(options)}" if options else message
     return message.replace("\t", " ")
 

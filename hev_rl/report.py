@@ -66,6 +66,43 @@ def plot_runs(results: Mapping[str, Result], title: str = "") -> plt.Figure:
     return fig
 
 
+def plot_transfer(results: Mapping[str, Mapping[str, Result]], title: str = "") -> plt.Figure:
+    """The paper's transfer figure: a row per RL checkpoint, a column per cycle; cumulative
+    energy of RL (blue) against rule-based (red; DP green where present), and the speed
+    difference cycle - achieved of the RL strategy (gray, right axis)."""
+    cycles = list(results)
+    checkpoints = [s for s in next(iter(results.values())) if s.startswith("rl")]
+    fig, axes = plt.subplots(len(checkpoints), len(cycles), squeeze=False,
+                             figsize=(3.4 * len(cycles), 2.8 * len(checkpoints)))
+    for col, cycle in enumerate(cycles):
+        for row, label in enumerate(checkpoints):
+            ax = axes[row][col]
+            rl, rule = results[cycle][label], results[cycle]["rule"]
+            for res, color, name in ((rule, COLORS["rule"], "rule"), (rl, COLORS["rl"], label)):
+                ax.plot(res.time_s, res.to_frame()["total_kwh_cum"], color=color, lw=1.2,
+                        label=f"{name} {res.total_kwh:.2f}")
+            if "dp" in results[cycle]:
+                dp = results[cycle]["dp"]
+                ax.plot(dp.time_s, dp.to_frame()["total_kwh_cum"], color=COLORS["dp"], lw=1.0,
+                        ls="--", label=f"dp {dp.total_kwh:.2f}")
+            miss = ax.twinx()
+            miss.plot(rl.time_s, rl.cycle_mps - rl.trace("mps_ach"), color="0.55", lw=0.7)
+            miss.set_ylim(bottom=-0.05, top=max(1.0, float((rl.cycle_mps - rl.trace("mps_ach")).max()) * 1.1))
+            if col == len(cycles) - 1:
+                miss.set_ylabel("speed diff. (m/s)", color="0.45")
+            if row == 0:
+                ax.set_title(cycle)
+            if col == 0:
+                ax.set_ylabel(f"{label}\nenergy (kWh)")
+            if row == len(checkpoints) - 1:
+                ax.set_xlabel("time (s)")
+            ax.legend(fontsize=7, loc="upper left")
+            ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
 def format_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str],
                  digits: int = 3) -> str:
     """A plain-text table (for terminals and logs)."""

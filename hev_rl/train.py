@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -123,6 +124,7 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
         raise HevRlError(f"train.resume={run_dir}: no config.yaml there; is it a training run?")
     if not (run_dir / "checkpoints" / "last.pt").is_file():
         raise HevRlError(f"train.resume={run_dir}: no checkpoints/last.pt to continue from")
+    given = []
     for override in overrides:
         key = override.split("=", 1)[0].lstrip("+~")
         if key not in RESUMABLE_KEYS:
@@ -130,15 +132,21 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
                 f"{override!r}: when resuming only {', '.join(RESUMABLE_KEYS[:-1])} may change; "
                 f"the run's own config is {saved_path}"
             )
+        given.append(key)
     saved = OmegaConf.load(saved_path)
-    for key in RESUMABLE_KEYS:
+    for key in given:  # what was said on this command line; the rest is the run's own
         OmegaConf.update(saved, key, OmegaConf.select(cfg, key), merge=False)
     saved.run_dir = str(run_dir)
     return saved
 
 
-def train(cfg: DictConfig, overrides: list[str] | None = None) -> Path:
-    """Train per `cfg`; returns the run folder. Raises TrainingInterrupted on Ctrl-C."""
+def train(cfg: DictConfig, overrides: list[str] | None = None,
+          episode_callback: Callable[[int, DDPG], None] | None = None) -> Path:
+    """Train per `cfg`; returns the run folder. Raises TrainingInterrupted on Ctrl-C.
+
+    `episode_callback(episode, agent)` runs after each episode's evaluation and checkpoint (the
+    tuner reports validation scores through it, and may stop the run by raising).
+    """
     resuming = bool(cfg.train.resume)
     if resuming:
         cfg = resume_config(cfg, list(overrides or []))
@@ -150,16 +158,11 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> Path:
     reward_cfg = OmegaConf.to_container(cfg.reward, resolve=True)
     sampler = make_cycle_sampler(cyc, OmegaConf.to_container(cfg.train.cycle_augment))
     env = PowerSplitEnv(veh, cyc, env_cfg, reward_cfg, sampler)
-
     if resuming:
         run_dir = Path(cfg.run_dir)
     else:
-        run_dir = Path(cfg.run_dir) if cfg.run_dir else runs.default_run_dir(
-            "train", cfg.vehicle.get("name") or veh.label, cyc.name, f"s{cfg.seed}")
-        runs.check_new_run_dir(run_dir)
-        (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-        cfg.run_dir = str(run_dir)
-        runs.write_atomic(run_dir / "config.yaml", to_yaml(cfg))
+        run_dir = runs.check_new_run_dir(Path(cfg.run_dir) if cfg.run_dir else runs.default_run_dir(
+            "train", cfg.vehicle.get("name") or veh.label, cyc.name, f"s{cfg.seed}"))
 
     # Seeding, in one place: torch (initial weights, dropout), then one child generator each
     # for the replay buffer, the exploration noise and the environment.
@@ -170,6 +173,12 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> Path:
     noise_rng = np.random.default_rng(noise_seed)
     noise = make_noise(cfg.agent, noise_rng)
     first_reset_seed = int(env_seed.generate_state(1)[0])
+
+    # Everything is built and checked: only now does the run folder appear.
+    if not resuming:
+        (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+        cfg.run_dir = str(run_dir)
+        runs.write_atomic(run_dir / "config.yaml", to_yaml(cfg))
 
     loop = LoopState()
     if resuming:
@@ -249,6 +258,8 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> Path:
                     shutil.copyfile(run_dir / "checkpoints" / "last.pt",
                                     run_dir / "checkpoints" / f"episode_{episode_done}.pt")
                 last_eval = ev
+                if episode_callback is not None:
+                    episode_callback(episode_done, agent)
     except KeyboardInterrupt:
         bar.close()
         checkpoint(run_dir / "checkpoints" / "last.pt")
@@ -269,11 +280,15 @@ def _rule_baseline(veh, cyc, env: PowerSplitEnv):
 
 
 def _progress(cfg: DictConfig, total: int, done: int):
+    import sys
+
     from tqdm.auto import tqdm
 
+    # In a log file (no terminal) a bar redrawn twice a second is noise: redraw every 15 s.
+    interval = 0.5 if sys.stderr.isatty() else 15.0
     return tqdm(total=total, initial=done, unit="step", disable=not cfg.train.progress,
                 desc=f"train {cfg.vehicle.get('name') or cfg.vehicle.db_id}", dynamic_ncols=True,
-                mininterval=0.5)
+                mininterval=interval)
 
 
 def _restore(path: Path, veh, agent: DDPG, buffer: ReplayBuffer, noise, noise_rng, env

@@ -42,6 +42,30 @@ def fastsim_run(db_id: int, cycle_file: str, init_soc: float | None):
     }
 
 
+def write_cycle_head(folder, source: str, samples: int, name: str | None = None):
+    """The first `samples` samples of a FASTSim cycle, written as a user CSV (a short cycle)."""
+    import pandas as pd
+
+    from hev_rl.sim.cycle import fastsim_cycle
+
+    cyc = fastsim_cycle(source)
+    path = folder / f"{name or source + str(samples - 1)}.csv"
+    pd.DataFrame({"time_s": cyc.time_s[:samples], "speed_mps": cyc.speed_mps[:samples]}).to_csv(
+        path, index=False)
+    return path
+
+
+@pytest.fixture(scope="session")
+def cycle_head():
+    return write_cycle_head
+
+
+@pytest.fixture(scope="session")
+def short_cycle(tmp_path_factory):
+    """The first 200 s of UDDS (its first hill): 200 steps per episode, for quick trainings."""
+    return write_cycle_head(tmp_path_factory.mktemp("cycles"), "udds", 201)
+
+
 @pytest.fixture(scope="session")
 def fastsim_reference():
     return fastsim_run

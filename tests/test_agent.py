@@ -75,7 +75,8 @@ def test_update_fits_the_td_target(agent_cfg):
         last = agent.update(batch)["td_error"]
     assert np.abs(last).mean() < 0.1 * np.abs(first).mean()
     agent.critic.set_dropout(False)
-    q = agent.critic(torch.as_tensor(batch.obs), torch.as_tensor(batch.action))
+    with torch.no_grad():
+        q = agent.critic(torch.as_tensor(batch.obs), torch.as_tensor(batch.action))
     assert float(q.mean()) == pytest.approx(-50.0 * agent.reward_scale, rel=0.1)
 
 

@@ -16,22 +16,11 @@ from typer.testing import CliRunner
 
 from hev_rl.cli import app
 from hev_rl.config import compose
-from hev_rl.sim.cycle import fastsim_cycle
 from hev_rl.train import METRIC_COLUMNS, TrainingInterrupted, train
 
 runner = CliRunner()
 REQUIRED_COLUMNS = ["episode", "train_return", "total_kwh", "fuel_kwh", "ess_kwh", "final_soc",
                     "max_speed_miss_mps", "wall_s"]
-
-
-@pytest.fixture(scope="module")
-def short_cycle(tmp_path_factory) -> Path:
-    """The first 200 s of UDDS (its first hill), as a user CSV: 200 steps per episode."""
-    udds = fastsim_cycle("udds")
-    path = tmp_path_factory.mktemp("cycles") / "udds200.csv"
-    pd.DataFrame({"time_s": udds.time_s[:201], "speed_mps": udds.speed_mps[:201]}).to_csv(
-        path, index=False)
-    return path
 
 
 def quick(short_cycle: Path, run_dir: Path, *extra: str) -> list[str]:
@@ -106,7 +95,7 @@ def test_ctrl_c_saves_and_says_how_to_resume(short_cycle, tmp_path):
 
 @pytest.mark.parametrize(("args", "message"), [
     (["agent.foo=1"], "unknown config key 'agent.foo'"),
-    (["reward.a1=-1"], "reward.a1=-1.0: must be a finite number >= 0"),
+    (["reward.a1=-1"], "reward.a1=-1: must be a finite number >= 0"),
     (["agent.gamma=2"], "agent.gamma=2: must be in (0, 1]"),
     (["train.episodes=0"], "train.episodes=0: must be a positive integer"),
     (["agent.replay.type=fancy"], "agent.replay.type='fancy': allowed prioritized, uniform"),
@@ -118,6 +107,7 @@ def test_bad_training_input(args, message, tmp_path):
     assert out.exit_code == 2, out.output
     assert message in out.stderr and "Traceback" not in out.output
     assert len(out.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()  # nothing written for a run that could not start
 
 
 def test_resume_guards(short_cycle, tmp_path):

@@ -4,9 +4,10 @@ actor_hidden: [100, 100]
 critic_hidden: [100, 100, 50]
 critic_dropout: 0.1
 mc_samples: 20            # stochastic critic passes for the Q mean and spread at evaluation
-gamma: 0.99
+gamma: 0.95               # short horizon: in this problem a bad split costs at once (fuel,
+                          # or a speed miss when the battery is empty); measured more stable
 tau: 0.005                # Polyak averaging of the target networks
-actor_lr: 1.0e-3
+actor_lr: 3.0e-4           # slower than the critic: the actor exploits critic errors less
 critic_lr: 1.0e-3
 batch_size: 128
 buffer_size: 100000
@@ -14,9 +15,15 @@ learning_starts: 500      # steps of uniform random actions before learning star
 updates_per_step: 1
 reward_scale: 0.01        # the critic learns scaled rewards; Q is reported in reward units
 grad_clip: null           # max gradient norm, or null
+# Tie-breaking prior: the actor loss adds weight * mean((u - prior)^2). Where the critic is
+# indifferent (every u in the engine-off half of the deadband is the same action) it pulls the
+# policy deep into engine-off, instead of leaving it at the edge where critic noise switches the
+# engine on at a sliver of load (10-20 % efficiency). 0 is plain DDPG.
+action_prior_weight: 0.05
+action_prior: -1.0
 noise:
   type: gaussian          # gaussian | ou (Ornstein-Uhlenbeck)
-  sigma: 0.1
+  sigma: 0.3              # wide enough that the critic sees what running the engine costs
   ou_theta: 0.15
 replay:
   type: prioritized       # prioritized | uniform

@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch import nn
 
 from hev_rl.agent.adam import Adam
 from hev_rl.agent.networks import Actor, Critic, mc_dropout_q
@@ -29,6 +28,8 @@ class DDPG:
         self.reward_scale = float(cfg.reward_scale)
         self.grad_clip = float(cfg.grad_clip) if cfg.grad_clip else None
         self.mc_samples = int(cfg.mc_samples)
+        self.action_prior_weight = float(cfg.action_prior_weight)
+        self.action_prior = float(cfg.action_prior)
         self.actor = Actor(obs_dim, act_dim, list(cfg.actor_hidden))
         self.critic = Critic(obs_dim, act_dim, list(cfg.critic_hidden), float(cfg.critic_dropout))
         self.actor_target = copy.deepcopy(self.actor)
@@ -76,7 +77,12 @@ class DDPG:
         # The actor climbs the critic's mean estimate (dropout off). autograd.grad asks for the
         # actor's gradients only: the critic's weights are not trained here.
         self.critic.set_dropout(False)
-        actor_loss = -self.critic(obs, self.actor(obs)).mean()
+        policy_u = self.actor(obs)
+        actor_loss = -self.critic(obs, policy_u).mean()
+        if self.action_prior_weight:
+            # a tie-breaker toward the prior action (engine off), see conf/agent/ddpg.yaml
+            actor_loss = actor_loss + self.action_prior_weight * (
+                policy_u - self.action_prior).pow(2).mean()
         self.actor_opt.step(self._gradients(actor_loss, self._actor_params))
 
         for online, target in self._polyak_pairs:

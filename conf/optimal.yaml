@@ -1,0 +1,50 @@
+# hev-rl optimal: the best power split on the same loop, by dynamic programming or ECMS.
+# The action is the agent's: engine power / cycle power in [0, env.a_max] (ACTION mode), so the
+# optimum bounds what the agent can reach. Only env.a_max and env.cs_soc_margin are read here.
+defaults:
+  - vehicle: prius
+  - cycle: wltp_c3
+  - env: default
+  - _self_
+
+# dp: backward induction over a SOC grid (the global optimum, to grid accuracy);
+# ecms: equivalent-consumption minimisation, fuel power + s x battery power at each step.
+method: dp
+# null: charge depleting from FASTSim's start (max_soc for PHEVs); the cost is the reward's
+# energy, fuel + battery output. A number, or "cs" (min_soc + env.cs_soc_margin): charge
+# sustaining; the cost is fuel only and the run must end within cs_soc_tol of its start.
+init_soc: null
+# Run folder; null is outputs/optimal/<vehicle>__<cycle>__<method>-<cd|cs>__<time>.
+run_dir: null
+
+grid:
+  # SOC grid of the DP, spread uniformly over the SOC band the run can reach (below). Refining
+  # to 8000 points or 161 actions changes no result by more than 0.5 % (dp_grid_convergence.py).
+  soc_points: 2000
+  # Actions 0, a_max / (n - 1), ..., a_max, for DP and ECMS alike.
+  action_points: 41
+  # The band: the SOC range of an all-electric and an all-engine run from the start, widened on
+  # each side by this fraction of the vehicle's SOC window and clipped to the window.
+  soc_band_margin: 0.02
+
+# Charge sustaining: |final SOC - initial SOC| <= cs_soc_tol (DP terminal cost, ECMS bisection).
+cs_soc_tol: 0.001
+
+penalty:
+  # Cost of falling behind the trace, per m/s of speed miss: far above any step's energy, so the
+  # trace is held wherever some action can hold it.
+  speed_miss_kj_per_mps: 1.0e5
+  # DP terminal cost outside the CS tolerance, kJ per kJ of battery energy: above the fuel that
+  # a kJ of charge can replace (about 3 to 6 kJ), so that ending outside never pays.
+  terminal_kj_per_kj: 20.0
+
+ecms:
+  # Bisection bracket for the equivalence factor s (kW fuel per kW battery output).
+  s_low: 0.0
+  s_high: 10.0
+  bisection_steps: 40
+  # Charge sustaining: s at a step is s + soc_feedback x (initial SOC - SOC) / SOC window
+  # (adaptive ECMS). FASTSim's efficiency tables are step functions, so with a constant s a
+  # whole engine-power bin changes side at once and the final SOC jumps over the target
+  # (Prius on WLTP: from 0.29 to 0.32 as s goes from 2.48 to 2.49); the feedback smooths that.
+  soc_feedback: 5.0

@@ -1,0 +1,127 @@
+"""Optimal benchmarks on the same loop as the agent: dynamic programming and ECMS.
+
+    from hev_rl.optimal import optimal
+    res = optimal("prius", "wltp_c3", method="dp")            # charge depleting, global optimum
+    res = optimal("prius", "wltp_c3", "ecms", init_soc="cs")  # charge sustaining, ECMS
+    res.total_kwh, res.fuel_kwh, res.final_soc, res.estimate_kwh, res.actions
+
+The action is the agent's (engine power / cycle power in [0, env.a_max], ACTION mode), and the
+reported figures come from re-simulating the chosen actions on the loop (`run_cycle`), so they
+compare one to one with `simulate()` and with the agent. See `problem` for the two objectives,
+`dp` and `ecms` for the methods.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from hev_rl.errors import HevRlError, closest
+from hev_rl.optimal.problem import METHODS, Problem, Settings, default_settings, make_problem
+from hev_rl.sim import physics as P
+from hev_rl.sim.cycle import Cycle
+from hev_rl.sim.run import Result, batch_metrics, run_cycle
+from hev_rl.sim.vehicle import Vehicle
+
+__all__ = ["METHODS", "OptimalResult", "Settings", "default_settings", "optimal", "solve"]
+
+
+@dataclass
+class OptimalResult(Result):
+    """A `Result` plus what the method found: its objective, the DP's own estimate, ECMS's s."""
+
+    actions: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    charge_sustaining: bool = False
+    objective: str = "total_kwh"     # the metric the method minimised
+    objective_kwh: float = 0.0       # its simulated value
+    penalty_kwh: float = 0.0         # speed-miss and terminal penalties of the simulated run
+    estimate_kwh: float | None = None  # DP: cost-to-go at the start (lower bound, to grid error)
+    equivalence_factor: float | None = None  # ECMS: s
+    ecms_on_target: bool | None = None  # ECMS: the SOC it aimed at is within cs_soc_tol
+    soc_band: tuple[float, float] = (0.0, 0.0)  # DP grid range
+    solve_s: float = 0.0             # wall time of the solve
+
+    @property
+    def estimate_gap(self) -> float | None:
+        """(simulated objective + penalties) / DP estimate - 1."""
+        if self.estimate_kwh is None or self.estimate_kwh == 0:
+            return None
+        return (self.objective_kwh + self.penalty_kwh) / self.estimate_kwh - 1.0
+
+    def to_frame(self) -> pd.DataFrame:
+        frame = super().to_frame()
+        frame.insert(2, "action", self.actions)
+        return frame
+
+    def summary(self) -> dict[str, Any]:
+        extra = {"charge": "sustaining" if self.charge_sustaining else "depleting",
+                 "objective": self.objective, "objective_kwh": self.objective_kwh,
+                 "penalty_kwh": self.penalty_kwh}
+        if self.estimate_kwh is not None:
+            extra |= {"dp_estimate_kwh": self.estimate_kwh, "dp_estimate_gap": self.estimate_gap,
+                      "dp_soc_band": list(self.soc_band)}
+        if self.equivalence_factor is not None:
+            extra |= {"ecms_equivalence_factor": self.equivalence_factor,
+                      "ecms_on_target": self.ecms_on_target}
+        return {**super().summary(), **extra, "solve_s": self.solve_s}
+
+
+def check_method(method: Any) -> str:
+    if method not in METHODS:
+        raise HevRlError(f"method={method!r}{closest(str(method), list(METHODS))}; allowed: "
+                         f"{', '.join(METHODS)}")
+    return method
+
+
+def solve(problem: Problem, method: str) -> OptimalResult:
+    """Solve `problem` with `method` and re-simulate the actions found on the loop."""
+    from hev_rl.optimal.dp import solve_dp
+    from hev_rl.optimal.ecms import solve_ecms
+
+    check_method(method)
+    start = time.perf_counter()
+    estimate_kwh = s = on_target = None
+    if method == "dp":
+        dp = solve_dp(problem)
+        actions, estimate_kwh = dp.actions, dp.estimate_kj / 3600.0
+    else:
+        ecms = solve_ecms(problem)
+        actions, s, on_target = ecms.actions, ecms.equivalence_factor, ecms.balanced
+    solve_s = time.perf_counter() - start
+    veh, cyc = problem.vehicle, problem.cycle
+    traces = run_cycle(veh, cyc, problem.init_soc, P.ACTION, actions)
+    metrics = {k: float(v[0]) for k, v in batch_metrics(veh, cyc, traces).items()}
+    miss_mps = float(np.maximum(cyc.speed_mps - traces[0, :, P.MPS_ACH], 0.0).sum())
+    penalty_kj = (problem.settings.speed_miss_kj_per_mps * miss_mps
+                  + float(problem.terminal_kj(traces[0, -1, P.SOC])))
+    return OptimalResult(
+        vehicle=veh, cycle=cyc, strategy=method, traces=traces[0], metrics=metrics,
+        actions=actions, charge_sustaining=problem.charge_sustaining,
+        objective=problem.objective, objective_kwh=metrics[problem.objective],
+        penalty_kwh=penalty_kj / 3600.0, estimate_kwh=estimate_kwh, equivalence_factor=s,
+        ecms_on_target=on_target,
+        soc_band=(float(problem.soc_grid[0]), float(problem.soc_grid[-1])), solve_s=solve_s,
+    )
+
+
+def optimal(vehicle: str | int | Vehicle, cycle: str | Path | Cycle, method: str = "dp",
+            init_soc: float | str | None = None, **settings: Any) -> OptimalResult:
+    """The optimal power split of `vehicle` on `cycle`, simulated on the loop.
+
+    method: "dp" (dynamic programming, the global optimum to grid accuracy) or "ecms".
+    init_soc: None = charge depleting from FASTSim's start, minimising fuel + battery energy;
+    a SOC or "cs" (min_soc + env.cs_soc_margin) = charge sustaining, minimising fuel with the
+    final SOC within cs_soc_tol of the start.
+    settings: any field of `Settings` (e.g. soc_points=1000), else conf/optimal.yaml's.
+    """
+    from hev_rl.simulate import resolve_cycle, resolve_vehicle
+
+    check_method(method)
+    veh, cyc = resolve_vehicle(vehicle), resolve_cycle(cycle)
+    problem = make_problem(veh, cyc, init_soc, default_settings(**settings))
+    return solve(problem, method)

@@ -1,0 +1,39 @@
+"""`hev-rl optimal`: solve the configured benchmark and write a run folder, as `simulate` does."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hev_rl.optimal import OptimalResult, check_method, solve
+from hev_rl.optimal.problem import make_problem, settings_from_config
+
+
+def optimal_from_config(cfg) -> tuple[OptimalResult, Path]:
+    """Run `cfg.method` and write config.yaml (resolved), metrics.json, traces.csv (one row per
+    step, with the action taken) and run.png (the optimum beside the rule-based run from the
+    same start). Returns the result and the folder."""
+    from hev_rl import report, runs
+    from hev_rl.config import to_yaml, vehicle_from_config
+    from hev_rl.sim.cycle import cycle_from_config
+    from hev_rl.simulate import simulate
+
+    method = check_method(cfg.method)
+    settings = settings_from_config(cfg)
+    veh = vehicle_from_config(cfg.vehicle)
+    cyc = cycle_from_config(cfg.cycle)
+    problem = make_problem(veh, cyc, cfg.init_soc, settings)
+    run_dir = Path(cfg.run_dir) if cfg.run_dir else runs.default_run_dir(
+        "optimal", cfg.vehicle.get("name") or veh.label, cyc.name,
+        f"{method}-{'cs' if problem.charge_sustaining else 'cd'}")
+    runs.check_new_run_dir(run_dir)  # before the solve, not after it
+    result = solve(problem, method)
+    rule = simulate(veh, cyc, "rule", problem.init_soc if problem.charge_sustaining else None)
+    with runs.staged_dir(run_dir) as staging:
+        (staging / "config.yaml").write_text(to_yaml(cfg))
+        runs.write_json(staging / "metrics.json", result.summary())
+        runs.write_frame(staging / "traces.csv", result.to_frame())
+        figure = report.plot_runs({method: result, "rule": rule},
+                                  title=f"{veh.scenario_name} on {cyc.name}: {method} and rule, "
+                                        f"{'charge sustaining' if problem.charge_sustaining else 'charge depleting'}")
+        runs.save_figure(figure, staging / "run.png")
+    return result, run_dir

@@ -1,0 +1,85 @@
+"""Dynamic programming: backward induction over a SOC grid, then a closed-loop forward pass.
+
+Backward: for every step (last to first) and every SOC grid point, every action of the grid is
+stepped on the loop (`physics.step_one`, ACTION mode) and the least of step cost + cost-to-go,
+interpolated linearly at the SOC reached, becomes the cost-to-go there (`kernels`).
+
+What the grid does not carry. The loop's state is more than SOC: a step also starts from the
+previous step's engine power (its ramp limit, fc_max_kw / fc_sec_to_peak_pwr per second), motor
+power (its transient limit) and speed. The backward pass *relaxes* those: every grid point
+starts from an engine and motor already at full power and from the cycle's speed. That only
+loosens limits, so the DP's estimate is a lower bound on the cost (up to interpolation error).
+The forward pass then drives the loop itself from the actual state, each step taking the action
+of least step cost + cost-to-go, so every ramp limit applies and the figures reported are
+simulated: an achievable cost. The optimum on the action grid lies between the two; on the
+paper's vehicles and cycles they are within 0.4 % (`scripts/check_optimal.py`). Backward passes
+that instead take the hidden state from the previous forward run (iterated) moved the forward
+result by -0.1 % to +0.05 % only, so the simpler bound is kept.
+
+Cost: about one `step_one` per grid point and step, since most points reuse the rows of one
+reference SOC (`kernels.backward_induction`); WLTP-C3 at the default grid takes about 1.5 s
+(`scripts/bench_dp.py`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hev_rl.optimal import kernels as K
+from hev_rl.optimal.problem import Problem
+from hev_rl.sim import physics as P
+
+
+@dataclass(frozen=True)
+class DpSolution:
+    actions: np.ndarray       # (T,) the forward pass's actions (actions[0] unused)
+    cost_to_go_kj: np.ndarray  # (T, n_soc) over problem.soc_grid
+    estimate_kj: float        # the DP's own cost estimate from the start (step costs + terminal)
+    forward_cost_kj: float    # the same cost, summed over the forward pass
+
+
+def relaxed_hidden_rows(problem: Problem) -> np.ndarray:
+    """The start of every step apart from SOC: engine and motor at full power (no ramp limit
+    binds), speed on the trace."""
+    veh, cyc = problem.vehicle.kernel, problem.cycle
+    rows = np.zeros((len(cyc), P.N_SIGNALS))
+    rows[:, P.MPS_ACH] = cyc.speed_mps
+    rows[:, P.FC_KW_OUT] = veh.fc_max_kw
+    rows[:, P.MC_MECH_KW_OUT] = veh.mc_max_kw
+    rows[:, P.CYC_MET] = 1.0
+    return rows
+
+
+def backward(problem: Problem, reuse_interior: bool = True) -> np.ndarray:
+    """The cost-to-go (T, n_soc), kJ, from the end of each step (see
+    `kernels.backward_induction` for `reuse_interior`)."""
+    cyc, grid = problem.cycle, problem.soc_grid
+    cost_to_go = np.empty((len(cyc), grid.size))
+    cost_to_go[-1] = problem.terminal_kj(grid)
+    K.backward_induction(problem.vehicle.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
+                         cyc.cos_slope, relaxed_hidden_rows(problem), grid, problem.actions,
+                         problem.ess_weight, problem.settings.speed_miss_kj_per_mps, reuse_interior,
+                         cost_to_go)
+    return cost_to_go
+
+
+def forward(problem: Problem, cost_to_go: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Closed loop on the actual state: (traces, actions, step costs + terminal cost in kJ)."""
+    cyc = problem.cycle
+    traces = np.empty((len(cyc), P.N_SIGNALS))
+    actions = np.zeros(len(cyc))
+    no_feedback, no_reference = 0.0, np.zeros(len(cyc))
+    step_kj = K.closed_loop(problem.vehicle.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
+                            cyc.cos_slope, problem.init_soc, problem.actions, problem.ess_weight,
+                            no_feedback, no_reference, problem.settings.speed_miss_kj_per_mps,
+                            problem.soc_grid, cost_to_go, traces, actions)
+    return traces, actions, step_kj + float(problem.terminal_kj(traces[-1, P.SOC]))
+
+
+def solve_dp(problem: Problem) -> DpSolution:
+    cost_to_go = backward(problem)
+    estimate_kj = float(np.interp(problem.init_soc, problem.soc_grid, cost_to_go[0]))
+    _, actions, forward_kj = forward(problem, cost_to_go)
+    return DpSolution(actions, cost_to_go, estimate_kj, forward_kj)

@@ -1,0 +1,190 @@
+"""What the optimal benchmarks solve: settings, start, objective, SOC grid and terminal cost.
+
+Two problems, chosen by the start:
+  charge depleting (CD)   init_soc=None: FASTSim's start (max_soc for PHEVs); minimise the energy
+                          the reward charges, sum((fc_kw_in + ess_kw_out) * dt), SOC free at the end
+  charge sustaining (CS)  init_soc given: minimise fuel, sum(fc_kw_in * dt), with the final SOC
+                          within cs_soc_tol of the initial SOC
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+
+from hev_rl.errors import HevRlError
+from hev_rl.sim import physics as P
+from hev_rl.sim.cycle import Cycle
+from hev_rl.sim.run import check_init_soc, default_init_soc, run_cycle
+from hev_rl.sim.vehicle import Vehicle
+
+METHODS = ("dp", "ecms")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The benchmarks' settings; defaults in conf/optimal.yaml (and env.a_max, env.cs_soc_margin
+    in conf/env/default.yaml). `KEYS` gives each field's config key."""
+
+    soc_points: int
+    action_points: int
+    soc_band_margin: float
+    a_max: float
+    cs_soc_margin: float
+    cs_soc_tol: float
+    speed_miss_kj_per_mps: float
+    terminal_kj_per_kj: float
+    ecms_s_low: float
+    ecms_s_high: float
+    ecms_bisection_steps: int
+    ecms_soc_feedback: float
+
+    def check(self) -> Settings:
+        """The settings, or a one-line error naming the first bad one."""
+        for name in ("soc_points", "action_points"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 2:
+                raise HevRlError(f"{KEYS[name]}={value!r}: a grid needs an integer number of "
+                                 "points >= 2")
+        if not isinstance(self.ecms_bisection_steps, (int, np.integer)) or self.ecms_bisection_steps < 1:
+            raise HevRlError(f"{KEYS['ecms_bisection_steps']}={self.ecms_bisection_steps!r}: "
+                             "must be an integer >= 1")
+        for name in ("a_max", "cs_soc_tol", "speed_miss_kj_per_mps", "terminal_kj_per_kj"):
+            _check_number(name, getattr(self, name), positive=True)
+        for name in ("soc_band_margin", "cs_soc_margin", "ecms_s_low", "ecms_s_high",
+                     "ecms_soc_feedback"):
+            _check_number(name, getattr(self, name), positive=False)
+        if not self.ecms_s_low < self.ecms_s_high:
+            raise HevRlError(f"ecms.s_low={self.ecms_s_low} must be below "
+                             f"ecms.s_high={self.ecms_s_high}")
+        return self
+
+
+KEYS = {
+    "soc_points": "grid.soc_points", "action_points": "grid.action_points",
+    "soc_band_margin": "grid.soc_band_margin", "a_max": "env.a_max",
+    "cs_soc_margin": "env.cs_soc_margin", "cs_soc_tol": "cs_soc_tol",
+    "speed_miss_kj_per_mps": "penalty.speed_miss_kj_per_mps",
+    "terminal_kj_per_kj": "penalty.terminal_kj_per_kj", "ecms_s_low": "ecms.s_low",
+    "ecms_s_high": "ecms.s_high", "ecms_bisection_steps": "ecms.bisection_steps",
+    "ecms_soc_feedback": "ecms.soc_feedback",
+}
+
+
+def _check_number(name: str, value: Any, positive: bool) -> None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise HevRlError(f"{KEYS[name]}={value!r} is not a number") from None
+    if not math.isfinite(number) or number < 0 or (positive and number == 0):
+        bound = "> 0" if positive else ">= 0"
+        raise HevRlError(f"{KEYS[name]}={value!r}: must be a finite number {bound}")
+
+
+def settings_from_config(cfg: Mapping[str, Any]) -> Settings:
+    """Settings from a composed `optimal` config (or a node of the same shape)."""
+    values = {}
+    for name, key in KEYS.items():
+        node: Any = cfg
+        for part in key.split("."):
+            node = node[part]
+        values[name] = node
+    return Settings(**values).check()
+
+
+def default_settings(**overrides: Any) -> Settings:
+    """conf/optimal.yaml's settings, with any field of `Settings` overridden by keyword."""
+    from omegaconf import OmegaConf
+
+    from hev_rl.config import conf_dir, load_group_config
+
+    cfg = OmegaConf.load(conf_dir() / "optimal.yaml")
+    cfg.env = load_group_config("env", "default")
+    unknown = set(overrides) - {f.name for f in fields(Settings)}
+    if unknown:
+        raise HevRlError(f"unknown setting(s) {sorted(unknown)}; allowed: "
+                         f"{', '.join(f.name for f in fields(Settings))}")
+    return replace(settings_from_config(cfg), **overrides).check()
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One benchmark problem: vehicle, cycle, start, objective and the DP's grids."""
+
+    vehicle: Vehicle
+    cycle: Cycle
+    init_soc: float
+    charge_sustaining: bool
+    settings: Settings
+    actions: np.ndarray   # the action grid, engine power / cycle power
+    soc_grid: np.ndarray  # the DP's SOC grid over the reachable band
+
+    @property
+    def objective(self) -> str:
+        return "fuel_kwh" if self.charge_sustaining else "total_kwh"
+
+    @property
+    def ess_weight(self) -> float:
+        """Weight of battery output in the DP's step cost: 1 in CD (the reward's energy), 0 in
+        CS (fuel only; the terminal cost keeps the charge)."""
+        return 0.0 if self.charge_sustaining else 1.0
+
+    def terminal_kj(self, soc: np.ndarray | float) -> np.ndarray:
+        """Cost of ending at `soc`: 0 in CD; in CS, 0 within the tolerance and rising steeply
+        (linearly, so that it interpolates exactly between grid points) outside it."""
+        soc = np.asarray(soc, dtype=np.float64)
+        if not self.charge_sustaining:
+            return np.zeros_like(soc)
+        tol = self.settings.cs_soc_tol
+        outside = np.maximum(self.init_soc - tol - soc, 0.0) + np.maximum(soc - self.init_soc - tol,
+                                                                          0.0)
+        kj_per_soc = self.vehicle.kernel.ess_max_kwh * 3600.0 * self.settings.terminal_kj_per_kj
+        return kj_per_soc * outside
+
+
+def resolve_start(veh: Vehicle, cyc: Cycle, init_soc: Any, settings: Settings) -> tuple[float, bool]:
+    """(initial SOC, charge sustaining?) from init_soc = None, a number or "cs"."""
+    if init_soc is None:
+        return default_init_soc(veh, cyc)[0], False
+    if isinstance(init_soc, str) and init_soc.strip().lower() == "cs":
+        return check_init_soc(veh, veh.min_soc + settings.cs_soc_margin), True
+    return check_init_soc(veh, init_soc), True
+
+
+def reachable_band(veh: Vehicle, cyc: Cycle, init_soc: float, settings: Settings) -> tuple[float, float]:
+    """SOC band for the DP grid: what an all-electric and an all-engine run pass through.
+
+    Those two runs drain and spare the battery the most, so (up to the margin) every run stays
+    between them; a grid over the whole window would spend most of its points where the run
+    never goes, and interpolation error grows with the grid spacing squared.
+    """
+    n_steps = len(cyc)
+    extremes = np.stack([np.zeros(n_steps), np.full(n_steps, settings.a_max)])
+    traces = run_cycle(veh, cyc, np.array([init_soc, init_soc]), P.ACTION, extremes)
+    margin = settings.soc_band_margin * (veh.max_soc - veh.min_soc)
+    lo = max(veh.min_soc, float(traces[..., P.SOC].min()) - margin)
+    hi = min(veh.max_soc, float(traces[..., P.SOC].max()) + margin)
+    tol = settings.cs_soc_tol
+    lo, hi = min(lo, init_soc - tol), max(hi, init_soc + tol)  # room for the CS target band
+    return lo, hi
+
+
+def make_problem(veh: Vehicle, cyc: Cycle, init_soc: Any, settings: Settings) -> Problem:
+    if not veh.is_hybrid:
+        raise HevRlError(
+            f"{veh.scenario_name} is a {veh.powertrain} without both an engine and an electric "
+            "drive: there is no power split to optimise"
+        )
+    if len(cyc) < 2:
+        raise HevRlError(f"cycle {cyc.name} has {len(cyc)} sample(s): at least one step is needed")
+    start, sustaining = resolve_start(veh, cyc, init_soc, settings)
+    lo, hi = reachable_band(veh, cyc, start, settings)
+    return Problem(
+        vehicle=veh, cycle=cyc, init_soc=start, charge_sustaining=sustaining, settings=settings,
+        actions=np.linspace(0.0, settings.a_max, settings.action_points),
+        soc_grid=np.linspace(lo, hi, settings.soc_points),
+    )

@@ -1,0 +1,141 @@
+"""`hev-rl transfer`: a trained policy on the training cycle and on other cycles, against the
+rule-based strategy (and, with `optimal=True`, against DP and ECMS on the same loop).
+
+Strategies evaluated, per cycle: `rule` (FASTSim's rule-based control), `rl_episode_1` and
+`rl_final` (the run's checkpoints after episode 1 and at the end, deterministic: no noise,
+dropout off), and optionally `dp` and `ecms`. Every strategy starts from the run's start SOC
+(env.init_soc) on every cycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+
+from hev_rl import runs
+from hev_rl.agent.ddpg import DDPG
+from hev_rl.checkpoint import load_checkpoint
+from hev_rl.config import vehicle_from_config
+from hev_rl.env import PowerSplitEnv
+from hev_rl.errors import HevRlError
+from hev_rl.evaluate import evaluate_policy
+from hev_rl.sim.cycle import Cycle, cycle_from_config
+from hev_rl.sim.run import Result
+from hev_rl.sim.vehicle import Vehicle
+from hev_rl.simulate import resolve_cycle, simulate
+
+CHECKPOINTS = {"rl_episode_1": "episode_1.pt", "rl_final": "final.pt"}
+COLUMNS = ["cycle", "strategy", "total_kwh", "fuel_kwh", "ess_kwh", "final_soc",
+           "max_speed_miss_mps", "soc_corrected_fuel_kwh"]
+DEFAULT_CYCLES = ("udds", "hwfet", "nedc", "us06")
+
+
+def latest_run(root: Path = runs.OUTPUT_ROOT / "train") -> Path:
+    """The most recently modified training run folder that holds a final checkpoint."""
+    candidates = [p for p in root.glob("*") if (p / "checkpoints" / "final.pt").is_file()]
+    if not candidates:
+        raise HevRlError(f"no finished training run under {root}; train one with `hev-rl train` "
+                         "or give --run DIR")
+    return max(candidates, key=lambda p: (p / "checkpoints" / "final.pt").stat().st_mtime)
+
+
+@dataclass
+class TrainedRun:
+    run_dir: Path
+    cfg: DictConfig
+    vehicle: Vehicle
+    cycle: Cycle
+
+    @property
+    def env_cfg(self) -> dict:
+        return OmegaConf.to_container(self.cfg.env, resolve=True)
+
+    @property
+    def reward_cfg(self) -> dict:
+        return OmegaConf.to_container(self.cfg.reward, resolve=True)
+
+    def policy(self, checkpoint: str) -> DDPG:
+        path = self.run_dir / "checkpoints" / checkpoint
+        state = load_checkpoint(path, self.vehicle.describe())
+        agent = DDPG(4, 1, self.cfg.agent)
+        agent.load_state_dict(state["agent"])
+        return agent
+
+    def init_soc(self, cyc: Cycle) -> float:
+        return PowerSplitEnv(self.vehicle, cyc, self.env_cfg, self.reward_cfg).runs.init_soc
+
+
+def open_run(run_dir: Path) -> TrainedRun:
+    run_dir = Path(run_dir)
+    config_path = run_dir / "config.yaml"
+    if not config_path.is_file():
+        raise HevRlError(f"{run_dir} is not a training run (no config.yaml)")
+    cfg = OmegaConf.load(config_path)
+    return TrainedRun(run_dir, cfg, vehicle_from_config(cfg.vehicle), cycle_from_config(cfg.cycle))
+
+
+def evaluate_strategies(run: TrainedRun, cyc: Cycle, optimal: bool = False) -> dict[str, Result]:
+    """Every strategy on one cycle, from the run's start SOC."""
+    init_soc = run.init_soc(cyc)
+    results = {"rule": simulate(run.vehicle, cyc, "rule", init_soc=init_soc)}
+    for label, checkpoint in CHECKPOINTS.items():
+        if (run.run_dir / "checkpoints" / checkpoint).is_file():
+            results[label] = evaluate_policy(run.policy(checkpoint), run.vehicle, cyc,
+                                             run.env_cfg, run.reward_cfg, label).result
+    if optimal:
+        from hev_rl.optimal import optimal as solve
+
+        charge_sustaining = run.cfg.env.init_soc is not None
+        for method in ("dp", "ecms"):
+            results[method] = solve(run.vehicle, cyc, method=method,
+                                    init_soc=init_soc if charge_sustaining else None)
+    return results
+
+
+def transfer(run_dir: Path, cycles: Sequence[str], optimal: bool = False
+             ) -> tuple[pd.DataFrame, dict[str, dict[str, Result]]]:
+    """Evaluate on the training cycle and `cycles`; write transfer.csv and transfer.png."""
+    run = open_run(run_dir)
+    targets: dict[str, Cycle] = {run.cycle.name: run.cycle}
+    for name in cycles:
+        cyc = resolve_cycle(name)
+        targets.setdefault(cyc.name, cyc)
+    all_results: dict[str, dict[str, Result]] = {}
+    rows = []
+    for name, cyc in targets.items():
+        all_results[name] = evaluate_strategies(run, cyc, optimal)
+        for strategy, res in all_results[name].items():
+            rows.append({"cycle": name, "strategy": strategy,
+                         **{k: res.metrics[k] for k in COLUMNS[2:]}})
+    frame = pd.DataFrame(rows, columns=COLUMNS)
+    if optimal:
+        frame = add_share_of_optimum(frame, charge_sustaining=run.cfg.env.init_soc is not None)
+    runs.write_frame(run.run_dir / "transfer.csv", frame)
+    from hev_rl.report import plot_transfer
+
+    runs.save_figure(plot_transfer(all_results, f"{run.vehicle.scenario_name}: trained on "
+                                                f"{run.cycle.name}"),
+                     run.run_dir / "transfer.png")
+    return frame, all_results
+
+
+def add_share_of_optimum(frame: pd.DataFrame, charge_sustaining: bool) -> pd.DataFrame:
+    """`optimum_share_pct`: the DP optimum's energy over the strategy's, per cycle (100 = optimal).
+
+    Energy is total_kwh for a charge-depleting start; where the DP ran charge-sustaining it is the
+    SOC-corrected fuel, since the other strategies do not end at their start SOC.
+    """
+    frame = frame.copy()
+    frame["optimum_share_pct"] = float("nan")
+    for _, group in frame.groupby("cycle"):
+        dp = group[group.strategy == "dp"]
+        if dp.empty:
+            continue
+        key = "soc_corrected_fuel_kwh" if charge_sustaining else "total_kwh"
+        best = float(dp[key].iloc[0])
+        frame.loc[group.index, "optimum_share_pct"] = 100.0 * best / group[key]
+    return frame

@@ -1,0 +1,329 @@
+"""`hev-rl tune`: Bayesian optimisation (Optuna, TPE) of the reward coefficients a1, a2, a3, beta.
+
+Each trial is a training run composed from the same config as `hev-rl train`, with the reward
+coefficients drawn from the search space in `conf/tune/`. After every episode the policy is
+evaluated deterministically on the validation cycles (default: the paper's transfer cycles) and
+scored; a median pruner stops hopeless trials early.
+
+Objective (`tune.objective`):
+  energy  minimise  sum over validation cycles of total_kwh
+                    + miss_penalty_kwh_per_mps * sum of max(0, max speed miss - miss_tolerance_mps)
+          A trace miss is a penalty, not a hard constraint: a constraint would give TPE nothing
+          to learn from in the (early, common) trials that miss the trace somewhere, while a
+          penalty of 10 kWh per m/s dwarfs any energy a miss could save.
+  pareto  minimise (sum of total_kwh, sum of max speed miss) jointly; the study keeps the
+          Pareto front (multi-objective TPE; Optuna cannot prune multi-objective trials).
+
+The study lives in a storage (default: SQLite `study.db` in the run folder; a PostgreSQL URL lets
+several machines share it). A second call with the same storage and study name adds trials;
+`tune.n_jobs` worker processes share the study on one machine. Each trial sends a heartbeat; a
+trial whose worker died is marked failed by the next worker and retried with the same
+coefficients. A trial that crashes or scores NaN is recorded as failed and the study goes on.
+
+The run folder (default outputs/tune/<study_name>, shared by every call on that study) holds
+trials.csv, best_reward.yaml (usable as `hev-rl train reward=<path>`), optimisation_history.png,
+param_importances.png (or pareto_front.png), and trials/trial_<n>/ with each trial's training run.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+
+from hev_rl import runs
+from hev_rl.errors import HevRlError
+
+SPACE_KEYS = ("a1", "a2", "a3", "beta")
+OBJECTIVES = ("energy", "pareto")
+
+
+def run_folder(cfg: DictConfig) -> Path:
+    return Path(cfg.run_dir) if cfg.run_dir else runs.OUTPUT_ROOT / "tune" / cfg.tune.study_name
+
+
+def storage_url(cfg: DictConfig) -> str:
+    if cfg.tune.storage:
+        return str(cfg.tune.storage)
+    return f"sqlite:///{(run_folder(cfg) / 'study.db').resolve()}"
+
+
+def check_tune_config(cfg: DictConfig) -> None:
+    t = cfg.tune
+    if t.objective not in OBJECTIVES:
+        raise HevRlError(f"tune.objective={t.objective!r}: allowed {', '.join(OBJECTIVES)}")
+    for key in ("n_trials", "n_jobs"):
+        if not (isinstance(t[key], int) and t[key] >= 1):
+            raise HevRlError(f"tune.{key}={t[key]!r}: must be an integer >= 1")
+    unknown = set(t.space) - set(SPACE_KEYS)
+    if unknown:
+        raise HevRlError(f"tune.space has unknown key(s) {sorted(unknown)}; allowed "
+                         f"{', '.join(SPACE_KEYS)}")
+    for name, spec in t.space.items():
+        low, high = float(spec.low), float(spec.high)
+        if not (0 <= low < high) or (spec.get("log") and low <= 0):
+            raise HevRlError(f"tune.space.{name}: need 0 <= low < high (low > 0 with log: true)")
+    if not t.validation_cycles:
+        raise HevRlError("tune.validation_cycles is empty: give at least one cycle")
+
+
+def make_storage(cfg: DictConfig):
+    import warnings
+
+    import optuna
+    from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+
+    # Heartbeats and their retry callback are flagged experimental on every use.
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+    url = storage_url(cfg)
+    if url.startswith("sqlite:///"):
+        Path(url[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
+    last_error: Exception | None = None
+    # Two workers opening a new storage at once race to create its tables; the loser sees an
+    # integrity or operational error, and on a second look finds the tables there.
+    for attempt in range(6):
+        try:
+            return RDBStorage(
+                url,
+                heartbeat_interval=int(cfg.tune.heartbeat_interval_s),
+                grace_period=int(cfg.tune.grace_period_s),
+                heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(
+                    max_retry=int(cfg.tune.max_retry)),
+                engine_kwargs={"pool_pre_ping": True} if not url.startswith("sqlite") else None,
+            )
+        except (ImportError, ModuleNotFoundError) as exc:
+            raise HevRlError(f"tune.storage={url}: its database driver is missing ({exc}); for "
+                             'PostgreSQL: pip install "psycopg[binary]"') from None
+        except optuna.exceptions.OptunaError as exc:
+            raise HevRlError(f"tune.storage={url}: {exc}") from None
+        except Exception as exc:  # sqlalchemy's errors: a creation race, or no server there
+            last_error = exc
+            text = str(exc).lower()
+            if not any(word in text for word in ("unique", "already exists", "locked")):
+                break  # not a race (e.g. the server is unreachable): say so at once
+            time.sleep(0.2 * 2**attempt)
+    raise HevRlError(f"tune.storage={url}: cannot open it ({type(last_error).__name__}: "
+                     f"{str(last_error).splitlines()[0]})") from None
+
+
+def load_study(cfg: DictConfig):
+    import optuna
+
+    directions = ["minimize"] if cfg.tune.objective == "energy" else ["minimize", "minimize"]
+    sampler = optuna.samplers.TPESampler(seed=int(cfg.seed), multivariate=True,
+                                         n_startup_trials=int(cfg.tune.n_startup_trials))
+    pruner = optuna.pruners.MedianPruner(n_startup_trials=int(cfg.tune.pruner.n_startup_trials),
+                                         n_warmup_steps=int(cfg.tune.pruner.n_warmup_steps))
+    return optuna.create_study(study_name=str(cfg.tune.study_name), storage=make_storage(cfg),
+                               directions=directions, sampler=sampler, pruner=pruner,
+                               load_if_exists=True)
+
+
+def sample_reward(trial, cfg: DictConfig) -> dict[str, float]:
+    """The reward config of a trial: the base reward with the searched coefficients drawn."""
+    reward = OmegaConf.to_container(cfg.reward, resolve=True)
+    for name, spec in cfg.tune.space.items():
+        reward[name] = trial.suggest_float(name, float(spec.low), float(spec.high),
+                                           log=bool(spec.get("log", False)))
+    return reward
+
+
+def score(evaluations: dict[str, Any], cfg: DictConfig) -> tuple[float, float]:
+    """(energy, penalised trace miss) over the validation cycles; see the module docstring."""
+    energy = sum(ev.result.total_kwh for ev in evaluations.values())
+    miss = sum(ev.result.max_speed_miss_mps for ev in evaluations.values())
+    excess = sum(max(0.0, ev.result.max_speed_miss_mps - float(cfg.tune.miss_tolerance_mps))
+                 for ev in evaluations.values())
+    penalised = energy + float(cfg.tune.miss_penalty_kwh_per_mps) * excess
+    return (penalised, miss) if cfg.tune.objective == "energy" else (energy, miss)
+
+
+def trial_config(cfg: DictConfig, reward: dict[str, float], trial_dir: Path) -> DictConfig:
+    """The training config of a trial: the tune config without its `tune` node."""
+    train_cfg = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "tune"])
+    train_cfg.reward = OmegaConf.create(reward)
+    train_cfg.run_dir = str(trial_dir)
+    train_cfg.train.progress = False
+    train_cfg.train.resume = None
+    return train_cfg
+
+
+def objective(trial, cfg: DictConfig):
+    import optuna
+
+    from hev_rl.evaluate import evaluate_policy
+    from hev_rl.simulate import resolve_cycle
+    from hev_rl.train import train
+
+    reward = sample_reward(trial, cfg)
+    trial_dir = run_folder(cfg) / "trials" / f"trial_{trial.number:04d}"
+    if trial_dir.exists():  # a retried trial: keep the failed attempt's folder beside it
+        trial_dir = trial_dir.with_name(f"{trial_dir.name}_retry_{int(time.time())}")
+    train_cfg = trial_config(cfg, reward, trial_dir)
+    cycles = {name: resolve_cycle(name) for name in cfg.tune.validation_cycles}
+    env_cfg = OmegaConf.to_container(train_cfg.env, resolve=True)
+    scores: list[tuple[float, float]] = []
+
+    def after_episode(episode: int, agent) -> None:
+        from hev_rl.config import vehicle_from_config
+
+        veh = vehicle_from_config(train_cfg.vehicle)
+        evaluations = {name: evaluate_policy(agent, veh, cyc, env_cfg, reward)
+                       for name, cyc in cycles.items()}
+        scores.append(score(evaluations, cfg))
+        trial.set_user_attr("episodes_done", episode)
+        if cfg.tune.objective == "energy":
+            trial.report(scores[-1][0], step=episode)
+            if trial.should_prune():
+                raise optuna.TrialPruned(f"pruned after episode {episode}")
+
+    trial.set_user_attr("run_dir", str(trial_dir))
+    train(train_cfg, episode_callback=after_episode)
+    energy, miss = scores[-1]
+    trial.set_user_attr("validation_miss_mps", miss)
+    if not all(math.isfinite(v) for v in (energy, miss)):
+        return float("nan")  # Optuna records a NaN objective as a failed trial
+    return energy if cfg.tune.objective == "energy" else (energy, miss)
+
+
+def _optimize(cfg: DictConfig, n_trials: int, progress: bool) -> None:
+    """One worker: run `n_trials` trials of the study (failures recorded, not raised)."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = load_study(cfg)
+    bar = _bar(n_trials, progress)
+
+    def tick(study_, frozen) -> None:
+        bar.update(1)
+        bar.set_postfix_str(f"trial {frozen.number}: {frozen.state.name.lower()}")
+
+    try:
+        study.optimize(lambda t: objective(t, cfg), n_trials=n_trials, callbacks=[tick],
+                       catch=(Exception,), gc_after_trial=True)
+    finally:
+        bar.close()
+
+
+def _worker(cfg_yaml: str, n_trials: int) -> None:
+    _optimize(OmegaConf.create(cfg_yaml), n_trials, progress=False)
+
+
+def _bar(total: int, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="trial", desc="tune", disable=not enabled, dynamic_ncols=True)
+
+
+def split_trials(n_trials: int, n_jobs: int) -> list[int]:
+    """n_trials over n_jobs workers, as evenly as possible (workers with none are not started)."""
+    base, extra = divmod(n_trials, n_jobs)
+    return [base + (1 if k < extra else 0) for k in range(n_jobs) if base + (k < extra) > 0]
+
+
+def tune(cfg: DictConfig) -> Path:
+    """Run `tune.n_trials` more trials of the study; write the study's outputs; return the folder."""
+    check_tune_config(cfg)
+    folder = run_folder(cfg)
+    folder.mkdir(parents=True, exist_ok=True)
+    load_study(cfg)  # create (or check) the study before any worker starts
+    shares = split_trials(int(cfg.tune.n_trials), int(cfg.tune.n_jobs))
+    if len(shares) == 1:
+        _optimize(cfg, shares[0], progress=bool(cfg.train.progress))
+    else:
+        _run_workers(cfg, shares)
+    write_outputs(cfg)
+    return folder
+
+
+def _run_workers(cfg: DictConfig, shares: list[int]) -> None:
+    """Worker processes (spawned: no forked torch/numba state) sharing the study's storage."""
+    ctx = multiprocessing.get_context("spawn")
+    cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+    study = load_study(cfg)
+    done_before = len(study.get_trials(deepcopy=False))
+    workers = [ctx.Process(target=_worker, args=(cfg_yaml, n), daemon=False) for n in shares]
+    for proc in workers:
+        proc.start()
+    bar = _bar(sum(shares), bool(cfg.train.progress))
+    try:
+        while any(p.is_alive() for p in workers):
+            time.sleep(2.0)
+            finished = [t for t in study.get_trials(deepcopy=False)[done_before:]
+                        if t.state.is_finished()]
+            bar.n = min(len(finished), bar.total)
+            bar.refresh()
+    except KeyboardInterrupt:
+        for proc in workers:
+            proc.terminate()
+        raise
+    finally:
+        for proc in workers:
+            proc.join()
+        bar.close()
+
+
+def trials_frame(study) -> pd.DataFrame:
+    rows = []
+    for t in study.get_trials(deepcopy=False):
+        row = {"number": t.number, "state": t.state.name, **{f"param_{k}": v for k, v in
+                                                             t.params.items()}}
+        values = t.values or []
+        names = ["value"] if len(study.directions) == 1 else ["energy_kwh", "miss_mps"]
+        row.update({name: (values[k] if k < len(values) else np.nan)
+                    for k, name in enumerate(names)})
+        row["episodes_done"] = t.user_attrs.get("episodes_done")
+        row["duration_s"] = t.duration.total_seconds() if t.duration else np.nan
+        row["run_dir"] = t.user_attrs.get("run_dir")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def write_outputs(cfg: DictConfig) -> None:
+    """trials.csv, best_reward.yaml and the figures, from everything in the study so far."""
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import optuna
+    from optuna.visualization import matplotlib as ovm
+
+    # Optuna flags its matplotlib plots as experimental on every call.
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+    folder = run_folder(cfg)
+    study = load_study(cfg)
+    runs.write_frame(folder / "trials.csv", trials_frame(study))
+    complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    if not complete:
+        return
+    if len(study.directions) == 1:
+        best = study.best_trial
+        reward = {**OmegaConf.to_container(cfg.reward, resolve=True), **best.params}
+        header = (f"# Tuned by hev-rl tune: study {cfg.tune.study_name!r}, trial {best.number}, "
+                  f"objective {best.value:.4f}\n")
+        runs.write_atomic(folder / "best_reward.yaml",
+                          header + OmegaConf.to_yaml(OmegaConf.create(reward)))
+        _save_plot(ovm.plot_optimization_history(study), folder / "optimisation_history.png")
+        if len(complete) >= 2 and len(study.best_trial.params) > 1:
+            try:
+                _save_plot(ovm.plot_param_importances(study), folder / "param_importances.png")
+            except (RuntimeError, ValueError):
+                pass  # importances need variation in the completed trials
+    else:
+        _save_plot(ovm.plot_pareto_front(study, target_names=["energy (kWh)", "miss (m/s)"]),
+                   folder / "pareto_front.png")
+
+
+def _save_plot(ax, path: Path) -> None:
+    fig = ax.figure if hasattr(ax, "figure") else ax[0].figure
+    runs.save_figure(fig, path)
+

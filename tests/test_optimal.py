@@ -1,0 +1,242 @@
+"""The optimal benchmarks: DP against brute force, ECMS charge balance, DP against the rule,
+the forward re-simulation against the DP's estimate, bad input, and `hev-rl optimal` end to end."""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from hev_rl import simulate
+from hev_rl.cli import app
+from hev_rl.errors import HevRlError
+from hev_rl.optimal import dp as dp_module
+from hev_rl.optimal import optimal, solve
+from hev_rl.optimal.problem import default_settings, make_problem
+from hev_rl.sim import physics as P
+from hev_rl.sim.cycle import Cycle
+from hev_rl.sim.run import METRIC_KEYS, batch_metrics, run_cycle
+from hev_rl.sim.vehicle import load_vehicle
+from hev_rl.simulate import resolve_cycle
+
+runner = CliRunner()
+PRIUS_DB_ID = 12
+# A short launch: 6 steps, up to 11 m/s.
+LAUNCH = Cycle("launch", np.arange(7.0), np.array([0.0, 2.0, 5.0, 8.0, 10.0, 11.0, 11.0]),
+               np.zeros(7))
+
+
+def brute_force_kwh(problem) -> float:
+    """The least cost over every action sequence of the grid, each simulated on the loop."""
+    n_steps = len(problem.cycle) - 1
+    sequences = np.array(list(itertools.product(problem.actions, repeat=n_steps)))
+    starts = np.full(len(sequences), problem.init_soc)
+    traces = run_cycle(problem.vehicle, problem.cycle, starts, P.ACTION, sequences)
+    metrics = batch_metrics(problem.vehicle, problem.cycle, traces)
+    miss_mps = np.maximum(problem.cycle.speed_mps - traces[..., P.MPS_ACH], 0.0).sum(axis=1)
+    cost_kj = (metrics[problem.objective] * 3600
+               + problem.settings.speed_miss_kj_per_mps * miss_mps
+               + problem.terminal_kj(traces[:, -1, P.SOC]))
+    return float(cost_kj.min()) / 3600
+
+
+@pytest.mark.parametrize(
+    ("overrides", "init_soc"),
+    [
+        # A motor too small to launch alone: in CD the engine must help, at the least cost.
+        ({"mc_max_kw": 15.0}, None),
+        # Charge sustaining: all-electric would end 0.003 below the start, outside cs_soc_tol.
+        ({}, 0.3),
+    ],
+    ids=["cd-small-motor", "cs"],
+)
+def test_dp_matches_brute_force_when_no_ramp_limit_binds(overrides, init_soc):
+    """With instant engine and motor response the relaxed backward pass is exact, so the DP
+    must find the brute-force optimum. Its estimate differs only by SOC interpolation, which
+    the narrow band (small margin) keeps fine; at the CS terminal cost's kink it errs high."""
+    veh = load_vehicle(PRIUS_DB_ID, {"fc_sec_to_peak_pwr": 1e-3, "mc_sec_to_peak_pwr": 1e-3,
+                                     **overrides})
+    settings = default_settings(soc_points=2000, action_points=5, soc_band_margin=1e-3)
+    problem = make_problem(veh, LAUNCH, init_soc, settings)
+    best_kwh = brute_force_kwh(problem)
+    result = solve(problem, "dp")
+    assert result.objective_kwh + result.penalty_kwh == pytest.approx(best_kwh, rel=1e-6)
+    assert result.estimate_kwh == pytest.approx(best_kwh, rel=2e-3)
+    assert result.estimate_kwh >= best_kwh * (1 - 1e-6)
+    assert result.max_speed_miss_mps == 0
+
+
+def test_dp_with_ramp_limits_is_bracketed_by_brute_force():
+    """With the Prius's real ramp limits the forward pass is one of the sequences (never below
+    the brute-force optimum) and the relaxed estimate is a lower bound."""
+    veh = load_vehicle(PRIUS_DB_ID, {"mc_max_kw": 15.0})
+    problem = make_problem(veh, LAUNCH, None, default_settings(soc_points=2000, action_points=5))
+    best_kwh = brute_force_kwh(problem)
+    result = solve(problem, "dp")
+    simulated_kwh = result.objective_kwh + result.penalty_kwh
+    assert best_kwh <= simulated_kwh * (1 + 1e-12)
+    assert result.estimate_kwh <= best_kwh * (1 + 1e-4)
+    assert simulated_kwh == pytest.approx(best_kwh, rel=0.02)
+
+
+@pytest.fixture(scope="module")
+def prius_hwfet_cs():
+    """DP at the default grid, charge sustaining, and the rule from the same start."""
+    init_soc = 0.3
+    return optimal("prius", "hwfet", "dp", init_soc), simulate("prius", "hwfet", "rule", init_soc)
+
+
+def test_dp_beats_the_rule_charge_sustaining(prius_hwfet_cs):
+    dp, rule = prius_hwfet_cs
+    assert dp.max_speed_miss_mps == 0
+    assert abs(dp.final_soc - dp.init_soc) <= default_settings().cs_soc_tol
+    # The rule does not end at its start SOC: compare fuel corrected for the SOC change.
+    assert dp.soc_corrected_fuel_kwh < rule.soc_corrected_fuel_kwh
+    assert dp.penalty_kwh == 0
+
+
+def test_forward_resimulation_matches_the_dp_estimate(prius_hwfet_cs):
+    dp, _ = prius_hwfet_cs
+    assert dp.objective == "fuel_kwh" and dp.objective_kwh == dp.fuel_kwh
+    assert abs(dp.estimate_gap) < 0.005
+    # The reported figures are the loop's: the actions re-simulated give the same traces.
+    again = simulate("prius", "hwfet", dp.actions[1:], init_soc=dp.init_soc)
+    np.testing.assert_array_equal(again.traces, dp.traces)
+
+
+@pytest.mark.parametrize("init_soc", [None, 0.26])
+def test_backward_reuse_of_interior_rows_changes_nothing(init_soc):
+    """Reusing the mid-window rows at grid points with the same battery limits gives the cost-to-go
+    of stepping every point and action itself. A start at 0.26 puts grid points within one
+    step's reach of min_soc, where the limits differ and the points step themselves."""
+    veh = load_vehicle(PRIUS_DB_ID)
+    cyc = Cycle("udds-start", *(np.asarray(a)[:120] for a in (
+        resolve_cycle("udds").time_s, resolve_cycle("udds").speed_mps,
+        resolve_cycle("udds").grade)))
+    problem = make_problem(veh, cyc, init_soc, default_settings(soc_points=300, action_points=11))
+    reused, exact = dp_module.backward(problem), dp_module.backward(problem, reuse_interior=False)
+    np.testing.assert_allclose(reused, exact, rtol=1e-10, atol=1e-6)
+
+
+def test_closed_loop_pass_is_the_loop_itself():
+    """The forward pass's own rows equal `run_cycle` on the actions it chose."""
+    veh = load_vehicle(PRIUS_DB_ID)
+    problem = make_problem(veh, LAUNCH, 0.3, default_settings(soc_points=50, action_points=5))
+    traces, actions, _ = dp_module.forward(problem, dp_module.backward(problem))
+    np.testing.assert_array_equal(traces, run_cycle(veh, LAUNCH, 0.3, P.ACTION, actions)[0])
+
+
+def test_dp_charge_depleting_is_no_worse_than_the_rule():
+    dp = optimal("prius", "hwfet", "dp", soc_points=100)
+    rule = simulate("prius", "hwfet", "rule")
+    assert dp.init_soc == rule.init_soc == 0.9
+    assert dp.objective == "total_kwh"
+    assert dp.total_kwh <= rule.total_kwh * (1 + 1e-6)
+
+
+def test_ecms_balances_the_charge():
+    res = optimal("prius", "udds", "ecms", init_soc="cs")
+    tol = default_settings().cs_soc_tol
+    assert res.init_soc == pytest.approx(0.3)
+    assert abs(res.final_soc - res.init_soc) <= tol and res.ecms_on_target
+    assert res.equivalence_factor > 1
+    rule = simulate("prius", "udds", "rule", init_soc=res.init_soc)
+    assert res.soc_corrected_fuel_kwh < rule.soc_corrected_fuel_kwh
+
+
+def test_ecms_charge_depleting_is_the_reward_energy_and_rations_a_small_battery():
+    full = optimal("prius", "udds", "ecms")
+    assert full.equivalence_factor == 1.0 and full.fuel_kwh == 0  # all-electric suffices
+    small_battery = load_vehicle(PRIUS_DB_ID, {"ess_max_kwh": 1.0})
+    rationed = optimal(small_battery, "udds", "ecms")
+    tol = default_settings().cs_soc_tol
+    assert rationed.equivalence_factor > 1
+    assert abs(rationed.trace("soc").min() - (small_battery.min_soc + tol)) <= tol
+    assert rationed.max_speed_miss_mps == 0
+    greedy = simulate(small_battery, "udds", 0.0)  # all-electric until flat
+    assert greedy.max_speed_miss_mps > 0
+    dp = optimal(small_battery, "udds", "dp")
+    rule = simulate(small_battery, "udds", "rule")
+    assert dp.total_kwh <= rationed.total_kwh <= rule.total_kwh
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"soc_points": 1}, "grid.soc_points=1: a grid needs an integer number of points >= 2"),
+        ({"soc_points": 0}, "grid.soc_points=0: a grid needs"),
+        ({"action_points": 1}, "grid.action_points=1: a grid needs"),
+        ({"init_soc": 0.1}, "init_soc=0.1 is outside 2017 Prius Prime's SOC range: allowed 0.25 to 0.9"),
+        ({"init_soc": 0.95}, "outside 2017 Prius Prime's SOC range"),
+        ({"method": "dpp"}, "method='dpp' (did you mean dp?); allowed: dp, ecms"),
+        ({"cs_soc_tol": 0}, "cs_soc_tol=0: must be a finite number > 0"),
+        ({"grid_points": 3}, "unknown setting(s) ['grid_points']"),
+    ],
+)
+def test_bad_input_is_a_one_line_error(kwargs, message):
+    with pytest.raises(HevRlError) as info:
+        optimal("prius", LAUNCH, **kwargs)
+    assert message in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_a_vehicle_without_a_power_split_is_refused():
+    conventional = load_vehicle(1)
+    assert conventional.powertrain == "Conv"
+    with pytest.raises(HevRlError, match="Conv without both an engine and an electric drive"):
+        optimal(conventional, LAUNCH)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["grid.soc_points=1"], "grid.soc_points=1: a grid needs an integer number of points >= 2"),
+        (["grid.action_points=0"], "grid.action_points=0: a grid needs"),
+        (["init_soc=0.1"], "init_soc=0.1 is outside 2017 Prius Prime's SOC range"),
+        (["method=foo"], "method='foo'; allowed: dp, ecms"),
+        (["vehicle=prius2"], "unknown vehicle 'prius2'"),
+        (["grid.soc_pts=3"], "unknown config key 'grid.soc_pts'"),
+    ],
+)
+def test_cli_bad_input_exits_2_without_traceback(args, message):
+    out = runner.invoke(app, ["optimal", *args])
+    assert out.exit_code == 2
+    assert out.stderr.strip().splitlines() == [f"error: {out.stderr.strip()[7:]}"]
+    assert message in out.stderr
+    assert "Traceback" not in out.output
+
+
+def test_cli_json_and_run_folder(tmp_path):
+    run = tmp_path / "run"
+    out = runner.invoke(app, ["optimal", "vehicle=volt", "cycle=hwfet", "init_soc=cs",
+                              "grid.soc_points=60", "grid.action_points=11", "--json",
+                              f"run_dir={run}"])
+    assert out.exit_code == 0, out.output
+    metrics = json.loads(out.stdout)
+    assert set(METRIC_KEYS) <= set(metrics)
+    assert metrics["strategy"] == "dp" and metrics["charge"] == "sustaining"
+    assert metrics["init_soc"] == pytest.approx(0.2)  # Volt: min_soc 0.15 + 0.05
+    assert metrics["fuel_kwh"] + metrics["ess_kwh"] == pytest.approx(metrics["total_kwh"])
+    assert Path(metrics["run_dir"]) == run
+    assert sorted(p.name for p in run.iterdir()) == ["config.yaml", "metrics.json", "run.png",
+                                                      "traces.csv"]
+    assert json.loads((run / "metrics.json").read_text())["total_kwh"] == metrics["total_kwh"]
+    traces = pd.read_csv(run / "traces.csv")
+    assert len(traces) == 766  # HWFET: 765 s at 1 Hz, plus the initial sample
+    assert traces["action"].between(0, 1).all()
+    assert traces["total_kwh_cum"].iloc[-1] == pytest.approx(metrics["total_kwh"])
+    config = (run / "config.yaml").read_text()
+    assert "soc_points: 60" in config and "db_id: 13" in config
+
+
+def test_cli_table_ends_with_the_run_folder():
+    out = runner.invoke(app, ["optimal", "method=ecms", "cycle=hwfet", "init_soc=0.3"])
+    assert out.exit_code == 0, out.output
+    lines = out.stdout.strip().splitlines()
+    assert "ECMS equivalence factor" in out.stdout and "soc_corrected_fuel_kwh" in out.stdout
+    assert Path(lines[-1]).is_dir() and Path(lines[-1]).parts[:2] == ("outputs", "optimal")

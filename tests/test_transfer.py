@@ -1,0 +1,69 @@
+"""`hev-rl transfer` end to end on a short run, and the paper table's format."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from hev_rl.cli import app
+from hev_rl.config import compose
+from hev_rl.train import train
+from hev_rl.transfer import COLUMNS
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory, short_cycle, cycle_head):
+    folder = tmp_path_factory.mktemp("transfer")
+    run = folder / "run"
+    train(compose("train", [f"cycle={short_cycle}", "train.episodes=2", "agent.learning_starts=50",
+                            "agent.batch_size=32", "train.progress=false", f"run_dir={run}"]))
+    others = [cycle_head(folder, "hwfet", 151), cycle_head(folder, "us06", 121)]
+    return run, others
+
+
+def test_transfer_writes_long_table_and_figure(trained):
+    run, others = trained
+    out = runner.invoke(app, ["transfer", "--run", str(run), "--cycles",
+                              ",".join(str(p) for p in others) + ",nedc"])
+    assert out.exit_code == 0, out.output
+    assert out.stdout.strip().splitlines()[-1] == str(run / "transfer.csv")
+    frame = pd.read_csv(run / "transfer.csv")
+    assert list(frame.columns) == COLUMNS
+    assert frame.cycle.unique().tolist() == ["udds200", "hwfet150", "us06120", "nedc"]
+    for _, group in frame.groupby("cycle"):
+        assert group.strategy.tolist() == ["rule", "rl_episode_1", "rl_final"]
+    assert (frame.total_kwh - frame.fuel_kwh - frame.ess_kwh).abs().max() < 1e-9
+    assert (run / "transfer.png").is_file()
+    assert "rl_final" in out.stdout and "nedc" in out.stdout
+
+
+def test_transfer_defaults_to_the_latest_run(trained, tmp_path, monkeypatch):
+    import shutil
+
+    run, _ = trained
+    monkeypatch.chdir(tmp_path)
+    copy = tmp_path / "outputs" / "train" / "mine"
+    shutil.copytree(run, copy)
+    out = runner.invoke(app, ["transfer", "--cycles", "hwfet"])
+    assert out.exit_code == 0, out.output
+    assert (copy / "transfer.csv").is_file()
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--run", "/nonexistent/run"], "is not a training run"),
+    (["--cycles", "udd"], "unknown cycle 'udd'"),
+])
+def test_transfer_bad_input(trained, args, message):
+    run, _ = trained
+    full = ["transfer", "--run", str(run), *args] if "--run" not in args else ["transfer", *args]
+    out = runner.invoke(app, full)
+    assert out.exit_code == 2 and message in out.stderr and "Traceback" not in out.output
+
+
+def test_no_run_yet(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = runner.invoke(app, ["transfer"])
+    assert out.exit_code == 2 and "no finished training run" in out.stderr

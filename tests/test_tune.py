@@ -1,0 +1,192 @@
+"""`hev-rl tune`: runs, resumed runs, concurrent workers, killed workers, failures, pruning.
+
+Trials here train for one or two episodes of a 200-step cycle; what is tested is the study's
+bookkeeping (no trial lost or duplicated, crashes recorded, dead workers' trials retried), not
+the quality of the tuned reward (scripts/compare_tuned_reward.py measures that).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pandas as pd
+import pytest
+
+from hev_rl.config import compose
+from hev_rl.tune import load_study, split_trials, tune
+
+POSTGRES_URL = os.environ.get("HEV_RL_TEST_POSTGRES_URL")
+
+
+def overrides(short_cycle: Path, run_dir: Path, *extra: str) -> list[str]:
+    return [f"cycle={short_cycle}", "train.episodes=1", "agent.learning_starts=50",
+            "agent.batch_size=32", "train.progress=false",
+            f"tune.validation_cycles=[{short_cycle}]", f"run_dir={run_dir}",
+            "tune.heartbeat_interval_s=1", "tune.grace_period_s=3", *extra]
+
+
+def states(run_dir: Path, *extra: str, short_cycle: Path) -> list[optuna.trial.FrozenTrial]:
+    return load_study(compose("tune", overrides(short_cycle, run_dir, *extra))).get_trials()
+
+
+def cli(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "hev_rl.cli", "tune", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_run_and_resumed_run_add_trials(short_cycle, tmp_path):
+    run = tmp_path / "study"
+    folder = tune(compose("tune", overrides(short_cycle, run, "tune.n_trials=2")))
+    assert folder == run
+    tune(compose("tune", overrides(short_cycle, run, "tune.n_trials=2")))
+    trials = states(run, short_cycle=short_cycle)
+    assert [t.number for t in trials] == [0, 1, 2, 3]
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
+    frame = pd.read_csv(run / "trials.csv")
+    assert frame.number.tolist() == [0, 1, 2, 3] and frame.value.notna().all()
+    assert {"param_a1", "param_a2", "param_a3", "param_beta"} <= set(frame.columns)
+    for name in ("best_reward.yaml", "optimisation_history.png"):
+        assert (run / name).is_file()
+    # the best coefficients as a reward config for `hev-rl train reward=<file>`
+    best = min(trials, key=lambda t: t.value)
+    cfg = compose("train", [f"reward={run / 'best_reward.yaml'}"])
+    assert cfg.reward.a1 == pytest.approx(best.params["a1"])
+    assert cfg.reward.beta == pytest.approx(best.params["beta"])
+    assert all((run / "trials" / f"trial_{n:04d}" / "metrics.csv").is_file() for n in range(4))
+
+
+def test_workers_split_the_trials(short_cycle, tmp_path):
+    assert split_trials(5, 2) == [3, 2] and split_trials(1, 3) == [1]
+    run = tmp_path / "jobs"
+    tune(compose("tune", overrides(short_cycle, run, "tune.n_trials=3", "tune.n_jobs=2")))
+    trials = states(run, short_cycle=short_cycle)
+    assert sorted(t.number for t in trials) == [0, 1, 2]
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
+
+
+def concurrent_processes(short_cycle: Path, run: Path, *extra: str) -> None:
+    procs = [cli(*overrides(short_cycle, run, "tune.n_trials=2", *extra)) for _ in range(2)]
+    for proc in procs:
+        out, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        assert out.strip().splitlines()[-1] == str(run)
+
+
+def test_two_concurrent_processes_share_one_study(short_cycle, tmp_path):
+    run = tmp_path / "shared"
+    concurrent_processes(short_cycle, run)
+    trials = states(run, short_cycle=short_cycle)
+    assert sorted(t.number for t in trials) == [0, 1, 2, 3]  # none lost, none duplicated
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
+
+
+@pytest.mark.skipif(not POSTGRES_URL and not os.environ.get("HEV_RL_REQUIRE_POSTGRES"),
+                    reason="set HEV_RL_TEST_POSTGRES_URL (.ci/run starts a server)")
+def test_two_concurrent_processes_on_postgresql(short_cycle, tmp_path):
+    assert POSTGRES_URL, ".ci/postgres.sh could not start a PostgreSQL server"
+    name = f"pg_{os.getpid()}_{int(time.time())}"
+    extra = (f"tune.storage={POSTGRES_URL}", f"tune.study_name={name}")
+    run = tmp_path / "pg"
+    concurrent_processes(short_cycle, run, *extra)
+    trials = states(run, *extra, short_cycle=short_cycle)
+    assert sorted(t.number for t in trials) == [0, 1, 2, 3]
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
+
+
+def test_a_killed_worker_leaves_the_study_consistent(short_cycle, tmp_path):
+    run = tmp_path / "killed"
+    # a long trial (many episodes) so that it is surely running when the worker is killed
+    proc = cli(*overrides(short_cycle, run, "tune.n_trials=1", "train.episodes=200"))
+    deadline = time.time() + 120
+    running = []
+    while time.time() < deadline and not running:
+        time.sleep(0.5)
+        if (run / "study.db").exists():
+            try:
+                running = [t for t in states(run, short_cycle=short_cycle)
+                           if t.state == optuna.trial.TrialState.RUNNING]
+            except Exception:  # the study is being created
+                running = []
+    assert running, "no trial started"
+    time.sleep(2)  # let it train a little
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    killed = running[0]
+    time.sleep(4)  # past the grace period: its heartbeat is stale
+    tune(compose("tune", overrides(short_cycle, run, "tune.n_trials=1")))
+    trials = states(run, short_cycle=short_cycle)
+    by_state = {s: [t for t in trials if t.state == s] for s in optuna.trial.TrialState}
+    assert not by_state[optuna.trial.TrialState.RUNNING]
+    failed = by_state[optuna.trial.TrialState.FAIL]
+    assert [t.number for t in failed] == [killed.number] and failed[0].params
+    retried = by_state[optuna.trial.TrialState.COMPLETE]
+    assert len(retried) == 1 and retried[0].params == failed[0].params  # same coefficients
+
+
+def test_crashes_and_nan_scores_are_failed_trials(short_cycle, tmp_path, monkeypatch):
+    import hev_rl.tune as tune_module
+
+    calls = {"n": 0}
+    real_score = tune_module.score
+
+    def flaky_score(evaluations, cfg):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise RuntimeError("simulated crash")
+        if calls["n"] == 2:
+            return float("nan"), 0.0
+        return real_score(evaluations, cfg)
+
+    monkeypatch.setattr(tune_module, "score", flaky_score)
+    run = tmp_path / "flaky"
+    tune(compose("tune", overrides(short_cycle, run, "tune.n_trials=3")))
+    got = [t.state for t in states(run, short_cycle=short_cycle)]
+    assert got == [optuna.trial.TrialState.FAIL, optuna.trial.TrialState.FAIL,
+                   optuna.trial.TrialState.COMPLETE]
+    assert pd.read_csv(run / "trials.csv").state.tolist() == ["FAIL", "FAIL", "COMPLETE"]
+
+
+def test_median_pruner_stops_hopeless_trials(short_cycle, tmp_path, monkeypatch):
+    import hev_rl.tune as tune_module
+
+    worse = iter(range(100))
+    monkeypatch.setattr(tune_module, "score", lambda ev, cfg: (float(next(worse)), 0.0))
+    run = tmp_path / "pruned"
+    tune(compose("tune", overrides(short_cycle, run, "tune.n_trials=3", "train.episodes=3",
+                                   "tune.pruner.n_startup_trials=1",
+                                   "tune.pruner.n_warmup_steps=0")))
+    trials = states(run, short_cycle=short_cycle)
+    assert trials[0].state == optuna.trial.TrialState.COMPLETE
+    pruned = [t for t in trials[1:] if t.state == optuna.trial.TrialState.PRUNED]
+    assert pruned and all(t.user_attrs["episodes_done"] < 3 for t in pruned)
+
+
+def test_pareto_objective(short_cycle, tmp_path):
+    run = tmp_path / "pareto"
+    tune(compose("tune", overrides(short_cycle, run, "tune.n_trials=2", "tune.objective=pareto")))
+    frame = pd.read_csv(run / "trials.csv")
+    assert {"energy_kwh", "miss_mps"} <= set(frame.columns) and frame.energy_kwh.notna().all()
+    assert (run / "pareto_front.png").is_file()
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["tune.objective=fast"], "tune.objective='fast': allowed energy, pareto"),
+    (["tune.n_trials=0"], "tune.n_trials=0: must be an integer >= 1"),
+    (["tune.space.a1.low=-1"], "tune.space.a1: need 0 <= low < high"),
+    (["tune.storage=postgresql://nobody:x@127.0.0.1:1/none"], "tune.storage=postgresql://"),
+])
+def test_bad_tune_input(args, message, tmp_path):
+    from typer.testing import CliRunner
+
+    from hev_rl.cli import app
+
+    out = CliRunner().invoke(app, ["tune", *args, f"run_dir={tmp_path / 't'}"])
+    assert out.exit_code == 2, out.output
+    assert message in out.stderr and "Traceback" not in out.output
+    assert len(out.stderr.strip().splitlines()) == 1
