@@ -13,6 +13,7 @@ from pathlib import Path
 
 import typer
 
+from hev_rl.config import PAPER_TRANSFER_CYCLES
 from hev_rl.errors import HevRlError
 
 app = typer.Typer(
@@ -142,7 +143,7 @@ def train(overrides: list[str] | None = OVERRIDES, show_cfg: bool = CFG) -> None
 @app.command()
 @user_errors
 def transfer(
-    cycles: str = typer.Option("udds,hwfet,nedc,us06", "--cycles",
+    cycles: str = typer.Option(",".join(PAPER_TRANSFER_CYCLES), "--cycles",
                                help="Comma-separated cycles: config names, FASTSim files or CSVs."),
     run: Path | None = typer.Option(None, "--run", help="Training run folder (default: the "
                                     "latest finished run under outputs/train)."),

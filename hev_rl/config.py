@@ -20,6 +20,8 @@ from omegaconf import DictConfig, OmegaConf
 from hev_rl.errors import HevRlError, closest
 
 _VEHICLE_KEYS = ("name", "db_id")
+# The paper's transfer-test cycles (the training cycle is WLTP-C3).
+PAPER_TRANSFER_CYCLES = ("udds", "hwfet", "nedc", "us06")
 
 
 def conf_dir() -> Path:

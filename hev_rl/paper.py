@@ -10,6 +10,7 @@ import pandas as pd  # noqa: E402
 
 from hev_rl.report import KMH_PER_MPS  # noqa: E402
 from hev_rl.simulate import resolve_cycle  # noqa: E402
+from hev_rl.transfer import TRACE_SLACK_MPS  # noqa: E402
 
 VEHICLES = ("i3", "prius", "volt", "cmax", "sonata")  # the paper's column order
 VEHICLE_TITLES = {"i3": "i3", "prius": "Prius", "volt": "Volt", "cmax": "C-MAX", "sonata": "Sonata"}
@@ -79,7 +80,9 @@ def table2_markdown(frame: pd.DataFrame) -> str:
             if has_dp:
                 if (vehicle, cycle, "dp") in cell.index:
                     dp = value(vehicle, cycle, "dp")
-                    row += [f"{dp:.3f}", f"{100 * dp / rl:.1f} %"]
+                    behind = (value(vehicle, cycle, "rl_final", "max_speed_miss_mps")
+                              > value(vehicle, cycle, "dp", "max_speed_miss_mps") + TRACE_SLACK_MPS)
+                    row += [f"{dp:.3f}", "behind the trace" if behind else f"{100 * dp / rl:.1f} %"]
                 else:
                     row += ["", ""]
             lines.append("| " + " | ".join(row) + " |")

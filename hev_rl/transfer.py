@@ -28,10 +28,11 @@ from hev_rl.sim.run import Result
 from hev_rl.sim.vehicle import Vehicle
 from hev_rl.simulate import resolve_cycle, simulate
 
+# A strategy within this of the reference's maximum speed miss follows the trace (issue 3's test).
+TRACE_SLACK_MPS = 0.1
 CHECKPOINTS = {"rl_episode_1": "episode_1.pt", "rl_final": "final.pt"}
 COLUMNS = ["cycle", "strategy", "total_kwh", "fuel_kwh", "ess_kwh", "final_soc",
            "max_speed_miss_mps", "soc_corrected_fuel_kwh"]
-DEFAULT_CYCLES = ("udds", "hwfet", "nedc", "us06")
 
 
 def latest_run(root: Path = runs.OUTPUT_ROOT / "train") -> Path:
@@ -127,7 +128,9 @@ def add_share_of_optimum(frame: pd.DataFrame, charge_sustaining: bool) -> pd.Dat
     """`optimum_share_pct`: the DP optimum's energy over the strategy's, per cycle (100 = optimal).
 
     Energy is total_kwh for a charge-depleting start; where the DP ran charge-sustaining it is the
-    SOC-corrected fuel, since the other strategies do not end at their start SOC.
+    SOC-corrected fuel, since the other strategies do not end at their start SOC. A strategy that
+    falls behind the trace by more than the DP + 0.1 m/s gets no share (NaN): driving slower
+    takes less energy, so the ratio would flatter it.
     """
     frame = frame.copy()
     frame["optimum_share_pct"] = float("nan")
@@ -137,5 +140,7 @@ def add_share_of_optimum(frame: pd.DataFrame, charge_sustaining: bool) -> pd.Dat
             continue
         key = "soc_corrected_fuel_kwh" if charge_sustaining else "total_kwh"
         best = float(dp[key].iloc[0])
-        frame.loc[group.index, "optimum_share_pct"] = 100.0 * best / group[key]
+        on_trace = group.max_speed_miss_mps <= float(dp.max_speed_miss_mps.iloc[0]) + TRACE_SLACK_MPS
+        share = (100.0 * best / group[key]).where(on_trace)
+        frame.loc[group.index, "optimum_share_pct"] = share
     return frame

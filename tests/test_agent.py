@@ -97,3 +97,30 @@ def test_state_round_trip_continues_identically(agent_cfg):
     torch.set_rng_state(state)
     b = clone.update(batch)["td_error"]
     np.testing.assert_array_equal(a, b)
+
+
+def test_numpy_policy_follows_the_live_actor(agent_cfg):
+    """Acting in numpy on views of the actor's parameters gives torch's answer, also after
+    updates and after loading a state."""
+    agent = DDPG(4, 1, agent_cfg)
+    obs = np.random.default_rng(0).normal(size=(16, 4)).astype(np.float32)
+
+    def torch_act():
+        with torch.no_grad():
+            return agent.actor(torch.as_tensor(obs)).numpy()
+
+    np.testing.assert_allclose(agent.act(obs), torch_act(), rtol=1e-5, atol=1e-6)
+    n = 32
+    rng = np.random.default_rng(1)
+    batch = Batch(rng.normal(size=(n, 4)).astype(np.float32),
+                  rng.uniform(-1, 1, (n, 1)).astype(np.float32), rng.normal(size=n).astype(np.float32),
+                  rng.normal(size=(n, 4)).astype(np.float32), np.zeros(n, dtype=np.float32),
+                  np.ones(n, dtype=np.float32), np.arange(n))
+    before = agent.act(obs)
+    for _ in range(5):
+        agent.update(batch)
+    assert not np.allclose(agent.act(obs), before)
+    np.testing.assert_allclose(agent.act(obs), torch_act(), rtol=1e-5, atol=1e-6)
+    other = DDPG(4, 1, agent_cfg)
+    agent.load_state_dict(copy.deepcopy(other.state_dict()))
+    np.testing.assert_allclose(agent.act(obs), other.act(obs), rtol=1e-6)

@@ -16,3 +16,4 @@ cycle_augment:
   crop_min_fraction: 1.0  # < 1: a random window holding at least this share of the samples
   speed_noise_std_mps: 0.0  # Gaussian noise on moving samples (smoothed), clipped at 0
   noise_smoothing_s: 5
+  speed_scale_max: 1.0    # > 1: the whole trace driven U(1, this) times faster

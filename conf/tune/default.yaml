@@ -20,6 +20,8 @@ grace_period_s: 90
 max_retry: 2
 space:                    # reward coefficients searched; the other reward keys keep their values
   a1: {low: 0.1, high: 10.0, log: true}
-  a2: {low: 0.0, high: 100.0}
+  # Falling behind the trace pays under the paper's a2 = 10 wherever the fuel to keep up costs
+  # more than a2 per step (~1.5 x 60 kW); the range reaches far past that.
+  a2: {low: 1.0, high: 1000.0, log: true}
   a3: {low: 0.0, high: 10.0}
   beta: {low: 0.0, high: 0.4}

@@ -38,6 +38,7 @@ class DDPG:
         for net in (self.actor_target, self.critic_target):
             net.requires_grad_(False)
         self._actor_params = list(self.actor.parameters())
+        self._act_numpy = self.actor.numpy_policy()
         self._critic_params = list(self.critic.parameters())
         self.actor_opt = Adam(self._actor_params, lr=float(cfg.actor_lr))
         self.critic_opt = Adam(self._critic_params, lr=float(cfg.critic_lr))
@@ -49,12 +50,10 @@ class DDPG:
         ]
         self.updates = 0
 
-    @torch.inference_mode()
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic action u for a batch (or one) of observations (the actor has no
         dropout or normalisation, so it needs no eval mode)."""
-        out = self.actor(torch.as_tensor(np.atleast_2d(obs), dtype=torch.float32))
-        return out.numpy()
+        return self._act_numpy(np.atleast_2d(obs))
 
     def update(self, batch: Batch) -> dict[str, Any]:
         """One gradient step of critic and actor on `batch`; returns TD errors and losses."""

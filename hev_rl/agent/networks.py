@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -33,6 +34,22 @@ class Actor(nn.Module):
             x = torch.relu(F.linear(x, layer.weight, layer.bias))
         last = self.layers[-1]
         return torch.tanh(F.linear(x, last.weight, last.bias))
+
+    def numpy_policy(self):
+        """The same forward pass in numpy, on views of the live parameters (the optimiser
+        updates them in place, so the views stay current). Acting one step at a time, torch's
+        per-call overhead is ten times the arithmetic."""
+        weights = [(layer.weight.detach().numpy(), layer.bias.detach().numpy())
+                   for layer in self.layers]
+
+        def act(obs: np.ndarray) -> np.ndarray:
+            x = np.asarray(obs, dtype=np.float32)
+            for w, b in weights[:-1]:
+                x = np.maximum(x @ w.T + b, 0.0)
+            w, b = weights[-1]
+            return np.tanh(x @ w.T + b)
+
+        return act
 
 
 def mc_dropout(x: torch.Tensor, p: float) -> torch.Tensor:

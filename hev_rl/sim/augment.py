@@ -39,6 +39,11 @@ def add_speed_noise(cyc: Cycle, std_mps: float, smoothing: int, rng: np.random.G
     return Cycle(f"{cyc.name}+noise", cyc.time_s, speed, cyc.grade)
 
 
+def scale_speed(cyc: Cycle, factor: float) -> Cycle:
+    """The same trace driven `factor` times faster at every sample (accelerations scale too)."""
+    return Cycle(f"{cyc.name}x{factor:.2f}", cyc.time_s, cyc.speed_mps * factor, cyc.grade)
+
+
 def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
                        ) -> Callable[[np.random.Generator], Cycle] | None:
     """A function rng -> training cycle per `train.cycle_augment`, or None when disabled."""
@@ -48,10 +53,13 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
     crop_min = float(cfg.get("crop_min_fraction", 1.0))
     noise_std = float(cfg.get("speed_noise_std_mps", 0.0))
     smoothing = int(cfg.get("noise_smoothing_s", 1))
+    scale_max = float(cfg.get("speed_scale_max", 1.0))
     if not 0 < crop_min <= 1:
         raise HevRlError(f"train.cycle_augment.crop_min_fraction={crop_min}: must be in (0, 1]")
     if noise_std < 0:
         raise HevRlError(f"train.cycle_augment.speed_noise_std_mps={noise_std}: must be >= 0")
+    if scale_max < 1:
+        raise HevRlError(f"train.cycle_augment.speed_scale_max={scale_max}: must be >= 1")
 
     def sample(rng: np.random.Generator) -> Cycle:
         cyc = base
@@ -63,6 +71,8 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
             length = int(rng.integers(max(2, int(np.ceil(crop_min * n))), n + 1))
             start = int(rng.integers(0, n - length + 1))
             cyc = crop_cycle(cyc, start, start + length)
+        if scale_max > 1:
+            cyc = scale_speed(cyc, float(rng.uniform(1.0, scale_max)))
         if noise_std > 0:
             cyc = add_speed_noise(cyc, noise_std, smoothing, rng)
         validate_trace(cyc.name, cyc.time_s, cyc.speed_mps, cyc.grade)

@@ -82,9 +82,6 @@ class Cycle:
     def max_speed_kmh(self) -> float:
         return float(self.speed_mps.max() * KMH_PER_MPS)
 
-    def describe(self) -> dict:
-        return {"name": self.name, "duration_s": self.duration_s,
-                "distance_km": round(self.distance_km, 4), "samples": len(self)}
 
 
 def validate_trace(name: str, time_s: np.ndarray, speed_mps: np.ndarray, grade: np.ndarray,

@@ -45,7 +45,6 @@ from hev_rl.sim import constants as C
 
 RULE = 0
 ACTION = 1
-MODES = {"rule": RULE, "action": ACTION}
 
 SIGNALS = (
     "mps_ach",                # achieved speed at the end of the step, m/s

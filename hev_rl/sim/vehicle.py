@@ -298,7 +298,7 @@ class Vehicle:
 
     @property
     def label(self) -> str:
-        """A short file-name-safe name: the config label if any, else the DB row."""
+        """A file-name-safe form of the scenario name, for run folders."""
         return _slug(self.scenario_name)
 
     def describe(self) -> dict[str, Any]:
