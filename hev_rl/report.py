@@ -36,15 +36,16 @@ def plot_runs(results: Mapping[str, Result], title: str = "") -> plt.Figure:
                   label="cycle")
     for k, (label, res) in enumerate(results.items()):
         color = color_for(label, k)
+        style = "-" if k == 0 else "--"  # later runs dashed, so that coinciding ones both show
         frame = res.to_frame()
-        ax_speed.plot(time_s, res.trace("mps_ach") * KMH_PER_MPS, color=color, lw=0.9,
+        ax_speed.plot(time_s, res.trace("mps_ach") * KMH_PER_MPS, color=color, lw=0.9, ls=style,
                       label=f"{label} (max miss {res.max_speed_miss_mps:.2f} m/s)")
-        ax_soc.plot(time_s, res.trace("soc"), color=color, lw=1.0, label=label)
-        ax_energy.plot(time_s, frame["total_kwh_cum"], color=color, lw=1.4,
+        ax_soc.plot(time_s, res.trace("soc"), color=color, lw=1.0, ls=style, label=label)
+        ax_energy.plot(time_s, frame["total_kwh_cum"], color=color, lw=1.4, ls=style,
                        label=f"{label} total {res.total_kwh:.3f} kWh")
         ax_energy.plot(time_s, frame["fuel_kwh_cum"], color=color, lw=0.8, ls=":")
         ax_energy.plot(time_s, frame["ess_kwh_cum"], color=color, lw=0.8, ls="-.")
-        ax_power.plot(time_s, res.trace("fc_kw_out"), color=color, lw=0.8,
+        ax_power.plot(time_s, res.trace("fc_kw_out"), color=color, lw=0.8, ls=style,
                       label=f"{label} engine")
         if len(results) == 1:
             ax_power.plot(time_s, res.trace("mc_mech_kw_out"), color="tab:green", lw=0.6,

@@ -332,7 +332,7 @@ def _write_figures(run_dir: Path, rows, final_result, rule, veh, cyc) -> None:
     fig.suptitle(f"{veh.scenario_name}, trained on {cyc.name}")
     fig.tight_layout()
     runs.save_figure(fig, run_dir / "learning_curve.png")
-    runs.save_figure(plot_runs({"rl": final_result, "rule": rule},
+    runs.save_figure(plot_runs({"rule": rule, "rl": final_result},
                                f"{veh.scenario_name} on {cyc.name}: RL (final) vs rule-based"),
                      run_dir / "evaluation.png")
     runs.write_frame(run_dir / "eval_traces.csv", final_result.to_frame())

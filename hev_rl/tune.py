@@ -113,12 +113,39 @@ def make_storage(cfg: DictConfig):
                      f"{str(last_error).splitlines()[0]})") from None
 
 
+def trial_seeded_tpe(seed: int, n_startup_trials: int):
+    """TPE whose random draws in trial n are seeded by (seed, n).
+
+    A sampler seeded once would make every worker of a study draw the same random start-up
+    trials (two workers, one seed: the same coefficients twice). Trial numbers are unique in a
+    study, so seeding per trial gives distinct draws across workers and machines, and the same
+    draws for the same trial number on a rerun. `constant_liar` keeps concurrent TPE
+    suggestions apart once the start-up trials are done.
+    """
+    import optuna
+
+    class TrialSeededTPESampler(optuna.samplers.TPESampler):
+        def before_trial(self, study, trial) -> None:
+            state = np.random.SeedSequence([seed, trial.number]).generate_state(2)
+            # Optuna keeps its generators in LazyRandomState objects (TPE and its random
+            # start-up sampler); reseed both where this Optuna has them.
+            for holder, value in ((self, state[0]), (getattr(self, "_random_sampler", None),
+                                                     state[1])):
+                rng = getattr(getattr(holder, "_rng", None), "rng", None)
+                if rng is not None:
+                    rng.seed(int(value))
+            super().before_trial(study, trial)
+
+    return TrialSeededTPESampler(seed=seed, multivariate=True, constant_liar=True,
+                                 n_startup_trials=n_startup_trials)
+
+
 def load_study(cfg: DictConfig):
     import optuna
 
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
     directions = ["minimize"] if cfg.tune.objective == "energy" else ["minimize", "minimize"]
-    sampler = optuna.samplers.TPESampler(seed=int(cfg.seed), multivariate=True,
-                                         n_startup_trials=int(cfg.tune.n_startup_trials))
+    sampler = trial_seeded_tpe(int(cfg.seed), int(cfg.tune.n_startup_trials))
     pruner = optuna.pruners.MedianPruner(n_startup_trials=int(cfg.tune.pruner.n_startup_trials),
                                          n_warmup_steps=int(cfg.tune.pruner.n_warmup_steps))
     return optuna.create_study(study_name=str(cfg.tune.study_name), storage=make_storage(cfg),
@@ -158,6 +185,7 @@ def trial_config(cfg: DictConfig, reward: dict[str, float], trial_dir: Path) -> 
 def objective(trial, cfg: DictConfig):
     import optuna
 
+    from hev_rl.config import vehicle_from_config
     from hev_rl.evaluate import evaluate_policy
     from hev_rl.simulate import resolve_cycle
     from hev_rl.train import train
@@ -169,12 +197,10 @@ def objective(trial, cfg: DictConfig):
     train_cfg = trial_config(cfg, reward, trial_dir)
     cycles = {name: resolve_cycle(name) for name in cfg.tune.validation_cycles}
     env_cfg = OmegaConf.to_container(train_cfg.env, resolve=True)
+    veh = vehicle_from_config(train_cfg.vehicle)
     scores: list[tuple[float, float]] = []
 
     def after_episode(episode: int, agent) -> None:
-        from hev_rl.config import vehicle_from_config
-
-        veh = vehicle_from_config(train_cfg.vehicle)
         evaluations = {name: evaluate_policy(agent, veh, cyc, env_cfg, reward)
                        for name, cyc in cycles.items()}
         scores.append(score(evaluations, cfg))
@@ -258,8 +284,9 @@ def _run_workers(cfg: DictConfig, shares: list[int]) -> None:
             time.sleep(2.0)
             finished = [t for t in study.get_trials(deepcopy=False)[done_before:]
                         if t.state.is_finished()]
-            bar.n = min(len(finished), bar.total)
-            bar.refresh()
+            if min(len(finished), bar.total) != bar.n:
+                bar.n = min(len(finished), bar.total)
+                bar.refresh()
     except KeyboardInterrupt:
         for proc in workers:
             proc.terminate()

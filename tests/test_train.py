@@ -131,3 +131,21 @@ def test_resume_guards(short_cycle, tmp_path):
     out = runner.invoke(app, ["train", *quick(short_cycle, run)])
     assert out.exit_code == 2 and "already exists and is not empty" in out.stderr
     assert (run / "metrics.csv").read_bytes() == before
+
+
+def test_training_on_generated_cycles_and_resuming_one(short_cycle, tmp_path):
+    """With the cycle generator on, each episode drives its own variant; evaluation stays on
+    the training cycle; an interrupted run resumes on the same variant."""
+    augment = ["train.cycle_augment.enabled=true", "train.cycle_augment.crop_min_fraction=0.6",
+               "train.cycle_augment.speed_noise_std_mps=0.5", "train.episodes=3"]
+    full = train(compose("train", quick(short_cycle, tmp_path / "full", *augment)))
+    steps = metrics(full).env_steps.tolist()
+    assert steps[0] < 200 and len(set(pd.Series(steps).diff().dropna())) > 1  # crops vary
+    stopped = tmp_path / "stopped"
+    with pytest.raises(TrainingInterrupted):
+        train(compose("train", quick(short_cycle, stopped, *augment,
+                                     f"train.interrupt_at_step={steps[0] + 20}")))
+    resume = [f"train.resume={stopped}", "train.progress=false"]
+    train(compose("train", resume), resume)
+    pd.testing.assert_frame_equal(metrics(full).drop(columns="wall_s"),
+                                  metrics(stopped).drop(columns="wall_s"), check_exact=True)

@@ -190,3 +190,17 @@ def test_bad_tune_input(args, message, tmp_path):
     assert out.exit_code == 2, out.output
     assert message in out.stderr and "Traceback" not in out.output
     assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_workers_draw_distinct_coefficients_and_reruns_the_same(short_cycle, tmp_path):
+    """Seeded per trial number: two workers never draw the same start-up trial, and a rerun of
+    the study draws what the first run drew."""
+    draws = []
+    for name in ("a", "b"):
+        run = tmp_path / name
+        tune(compose("tune", overrides(short_cycle, run, "tune.n_trials=4", "tune.n_jobs=2")))
+        trials = sorted(states(run, short_cycle=short_cycle), key=lambda t: t.number)
+        params = [tuple(sorted(t.params.items())) for t in trials]
+        assert len(set(params)) == 4
+        draws.append(params)
+    assert draws[0] == draws[1]
