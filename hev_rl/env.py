@@ -31,10 +31,40 @@ ENV_ID = "hev_rl/PowerSplit-v0"
 ACTION_MAPS = ("linear", "deadband")
 REWARD_KEYS = ("a1", "a2", "a3", "soc_ref", "beta", "speed_tol_mps")
 
-OBS_LOW = np.array([-1.0, 0.0, -10.0, 0.0], dtype=np.float32)
-OBS_HIGH = np.array([2.0, 5.0, 10.0, 5.0], dtype=np.float32)
+# Bounds of the paper's four features (SOC, cycle speed, cycle acceleration, achieved speed),
+# of the optional engine and motor outputs, and of each previewed cycle speed.
+_PAPER_BOUNDS = ([-1.0, 0.0, -10.0, 0.0], [2.0, 5.0, 10.0, 5.0])
+_POWERTRAIN_BOUNDS = ([0.0, -2.0], [2.0, 2.0])
+_PREVIEW_BOUNDS = (0.0, 5.0)
 
 CycleSampler = Callable[[np.random.Generator], Cycle]
+
+
+def _check_observation_options(cfg: Mapping[str, Any]) -> tuple[bool, int]:
+    powertrain, preview = cfg["observe_powertrain"], cfg["preview_s"]
+    if not isinstance(powertrain, bool):
+        raise HevRlError(f"env.observe_powertrain={powertrain!r}: allowed true, false")
+    if isinstance(preview, bool) or not isinstance(preview, int) or preview < 0:
+        raise HevRlError(f"env.preview_s={preview!r}: must be an integer >= 0 (samples ahead)")
+    return powertrain, preview
+
+
+def observation_dim(env_cfg: Mapping[str, Any] | None) -> int:
+    """Length of the observation: the paper's four features, two more with
+    env.observe_powertrain, one per previewed sample with env.preview_s."""
+    powertrain, preview = _check_observation_options(_defaults("env", env_cfg))
+    return 4 + 2 * powertrain + preview
+
+
+def _observation_space(powertrain: bool, preview: int) -> spaces.Box:
+    low, high = list(_PAPER_BOUNDS[0]), list(_PAPER_BOUNDS[1])
+    if powertrain:
+        low += _POWERTRAIN_BOUNDS[0]
+        high += _POWERTRAIN_BOUNDS[1]
+    low += [_PREVIEW_BOUNDS[0]] * preview
+    high += [_PREVIEW_BOUNDS[1]] * preview
+    return spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32),
+                      dtype=np.float32)
 
 
 def _defaults(group: str, given: Mapping[str, Any] | None) -> dict[str, Any]:
@@ -109,6 +139,7 @@ class _Runs:
                              f"{', '.join(ACTION_MAPS)}")
         if not float(self.cfg["a_max"]) > 0:
             raise HevRlError(f"env.a_max={self.cfg['a_max']}: must be > 0")
+        self.observe_powertrain, self.preview_s = _check_observation_options(self.cfg)
         self.cycle_sampler = cycle_sampler
         self.n_runs = n_runs
         self.init_soc = self._init_soc(cycle)
@@ -137,12 +168,24 @@ class _Runs:
         row = self.traces[b][i]
         nxt = min(i + 1, len(cyc) - 1)
         accel = cyc.accel_mps2[nxt] if nxt > i else 0.0
-        return np.array([
+        features = [
             (row[P.SOC] - self.veh.min_soc) / self.soc_span,
             cyc.speed_mps[nxt] / self.cfg["speed_scale_mps"],
             accel / self.cfg["accel_scale_mps2"],
             row[P.MPS_ACH] / self.cfg["speed_scale_mps"],
-        ], dtype=np.float32)
+        ]
+        if self.observe_powertrain:
+            # What the engine and the motor give now bounds what they can give next step (their
+            # ramp limits, FASTSim's fc/mc_sec_to_peak_pwr), so without these the state does not
+            # say whether a hard acceleration can be met.
+            features.append(row[P.FC_KW_OUT] / self.veh.fc_max_kw)
+            features.append(row[P.MC_MECH_KW_OUT] / self.veh.mc_max_kw)
+        if self.preview_s:
+            # Cycle speeds of the samples after the next one (the last sample repeated past the
+            # end): a route preview, as a navigation system would give it.
+            ahead = np.minimum(np.arange(nxt + 1, nxt + 1 + self.preview_s), len(cyc) - 1)
+            features.extend(cyc.speed_mps[ahead] / self.cfg["speed_scale_mps"])
+        return np.array(features, dtype=np.float32)
 
     def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance every run one step; returns rewards, truncation flags, engine shares."""
@@ -192,7 +235,8 @@ class PowerSplitEnv(gym.Env):
 
         self.runs = _Runs(resolve_vehicle(vehicle), resolve_cycle(cycle), env_cfg, reward_cfg, 1,
                           cycle_sampler)
-        self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+        self.observation_space = _observation_space(self.runs.observe_powertrain,
+                                                    self.runs.preview_s)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._started = False
 
@@ -252,7 +296,8 @@ class PowerSplitVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.runs = _Runs(resolve_vehicle(vehicle), resolve_cycle(cycle), env_cfg, reward_cfg,
                           self.num_envs, cycle_sampler)
-        self.single_observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+        self.single_observation_space = _observation_space(self.runs.observe_powertrain,
+                                                           self.runs.preview_s)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
                                                               self.num_envs)

@@ -37,7 +37,7 @@ from hev_rl.evaluate import evaluate_policy
 from hev_rl.sim.augment import make_cycle_sampler
 from hev_rl.sim.cycle import cycle_from_config
 
-OBS_DIM, ACT_DIM = 4, 1
+ACT_DIM = 1
 METRIC_COLUMNS = ["episode", "train_return", "total_kwh", "fuel_kwh", "ess_kwh", "final_soc",
                   "max_speed_miss_mps", "wall_s", "soc_corrected_fuel_kwh", "eval_return",
                   "q_mean", "q_std", "env_steps", "updates"]
@@ -65,12 +65,12 @@ class LoopState:
     needs_reset: bool = True
 
 
-def make_buffer(agent_cfg: Any, seed: np.random.SeedSequence) -> ReplayBuffer:
+def make_buffer(agent_cfg: Any, obs_dim: int, seed: np.random.SeedSequence) -> ReplayBuffer:
     replay = agent_cfg.replay
     if replay.type == "uniform":
-        return ReplayBuffer(int(agent_cfg.buffer_size), OBS_DIM, ACT_DIM, seed)
+        return ReplayBuffer(int(agent_cfg.buffer_size), obs_dim, ACT_DIM, seed)
     if replay.type == "prioritized":
-        return PrioritizedReplayBuffer(int(agent_cfg.buffer_size), OBS_DIM, ACT_DIM, seed,
+        return PrioritizedReplayBuffer(int(agent_cfg.buffer_size), obs_dim, ACT_DIM, seed,
                                        replay.alpha, replay.beta0, replay.eps)
     raise HevRlError(f"agent.replay.type={replay.type!r}: allowed prioritized, uniform")
 
@@ -168,8 +168,9 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     # for the replay buffer, the exploration noise and the environment.
     torch.manual_seed(int(cfg.seed))
     buffer_seed, noise_seed, env_seed = np.random.SeedSequence(int(cfg.seed)).spawn(3)
-    agent = DDPG(OBS_DIM, ACT_DIM, cfg.agent)
-    buffer = make_buffer(cfg.agent, buffer_seed)
+    obs_dim = env.observation_space.shape[0]
+    agent = DDPG(obs_dim, ACT_DIM, cfg.agent)
+    buffer = make_buffer(cfg.agent, obs_dim, buffer_seed)
     noise_rng = np.random.default_rng(noise_seed)
     noise = make_noise(cfg.agent, noise_rng)
     first_reset_seed = int(env_seed.generate_state(1)[0])

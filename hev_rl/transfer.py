@@ -20,7 +20,7 @@ from hev_rl import runs
 from hev_rl.agent.ddpg import DDPG
 from hev_rl.checkpoint import load_checkpoint
 from hev_rl.config import vehicle_from_config
-from hev_rl.env import PowerSplitEnv
+from hev_rl.env import PowerSplitEnv, observation_dim
 from hev_rl.errors import HevRlError
 from hev_rl.evaluate import evaluate_policy
 from hev_rl.sim.cycle import Cycle, cycle_from_config
@@ -62,7 +62,7 @@ class TrainedRun:
     def policy(self, checkpoint: str) -> DDPG:
         path = self.run_dir / "checkpoints" / checkpoint
         state = load_checkpoint(path, self.vehicle.describe())
-        agent = DDPG(4, 1, self.cfg.agent)
+        agent = DDPG(observation_dim(self.env_cfg), 1, self.cfg.agent)
         agent.load_state_dict(state["agent"])
         return agent
 

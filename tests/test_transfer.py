@@ -67,3 +67,20 @@ def test_no_run_yet(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     out = runner.invoke(app, ["transfer"])
     assert out.exit_code == 2 and "no finished training run" in out.stderr
+
+
+def test_run_with_the_engine_observed_transfers_and_reproduces_its_evaluation(tmp_path,
+                                                                              short_cycle):
+    """The six-feature policy is rebuilt with its own input size, and its deterministic
+    evaluation on the training cycle is the one training recorded."""
+    run = tmp_path / "run"
+    train(compose("train", [f"cycle={short_cycle}", "train.episodes=1", "agent.learning_starts=50",
+                            "agent.batch_size=32", "train.progress=false", f"run_dir={run}",
+                            "env.observe_powertrain=true"]))
+    out = runner.invoke(app, ["transfer", "--run", str(run), "--cycles", "hwfet"])
+    assert out.exit_code == 0, out.output
+    frame = pd.read_csv(run / "transfer.csv")
+    final = frame[(frame.cycle == "udds200") & (frame.strategy == "rl_final")].iloc[0]
+    recorded = pd.read_csv(run / "metrics.csv").iloc[-1]
+    assert final.total_kwh == pytest.approx(recorded.total_kwh, rel=1e-12)
+    assert final.max_speed_miss_mps == pytest.approx(recorded.max_speed_miss_mps, abs=1e-12)

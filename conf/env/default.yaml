@@ -14,3 +14,11 @@ action_map: deadband
 # mapped to [0, 1] over the vehicle's SOC window.
 speed_scale_mps: 40.0
 accel_scale_mps2: 3.0
+# Add the engine's and the motor's output (/ fc_max_kw, / mc_max_kw) to the paper's four
+# features. Their ramp limits make what they can give next step depend on what they give now,
+# which the paper's state does not show; off by default (the paper's state).
+observe_powertrain: false
+# Add the cycle speeds of this many samples after the next one (a route preview). The ramp
+# limits mean that a hard acceleration is met only if the engine starts ahead of it; 0 is the
+# paper's state.
+preview_s: 0
