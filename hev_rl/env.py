@@ -29,7 +29,7 @@ from hev_rl.sim.vehicle import Vehicle
 
 ENV_ID = "hev_rl/PowerSplit-v0"
 ACTION_MAPS = ("linear", "deadband")
-REWARD_KEYS = ("a1", "a2", "a3", "soc_ref", "beta", "speed_tol_mps")
+REWARD_KEYS = ("a1", "a2", "a3", "soc_ref", "beta", "speed_tol_mps", "a2_per_mps")
 
 # Bounds of the paper's four features (SOC, cycle speed, cycle acceleration, achieved speed),
 # of the optional engine and motor outputs, and of each previewed cycle speed.
@@ -100,15 +100,18 @@ def check_reward(reward: Mapping[str, Any]) -> dict[str, float]:
 
 def step_reward(rows: np.ndarray, cycle_mps: np.ndarray, dt_s: np.ndarray,
                 coeffs: Mapping[str, float]) -> np.ndarray:
-    """The paper's reward of the steps that produced `rows` (B, N_SIGNALS), per run.
+    """The paper's reward of the steps that produced `rows` (B, N_SIGNALS), per run, plus the
+    optional proportional miss term (-a2_per_mps x speed miss; 0 in the paper).
 
     The energy term is a1 x (fuel power + battery output power) x dt: its episode sum is
     a1 times the run's total_kwh in kJ.
     """
     drawn_kw = rows[:, P.FC_KW_IN] + rows[:, P.ESS_KW_OUT]
-    missed = np.abs(cycle_mps - rows[:, P.MPS_ACH]) > coeffs["speed_tol_mps"]
+    miss_mps = np.abs(cycle_mps - rows[:, P.MPS_ACH])
+    missed = miss_mps > coeffs["speed_tol_mps"]
     low_soc = (coeffs["soc_ref"] - rows[:, P.SOC]) > coeffs["beta"]
-    return -coeffs["a1"] * drawn_kw * dt_s - coeffs["a2"] * missed - coeffs["a3"] * low_soc
+    return (-coeffs["a1"] * drawn_kw * dt_s - coeffs["a2"] * missed - coeffs["a3"] * low_soc
+            - coeffs["a2_per_mps"] * miss_mps)
 
 
 def engine_share(u: np.ndarray, a_max: float, action_map: str) -> np.ndarray:

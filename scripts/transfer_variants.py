@@ -35,6 +35,8 @@ VARIANTS = {
     "a2_1000_scaled16_powertrain": ["reward.a2=1000", *AUGMENT_16, *POWERTRAIN],
     "a2_1000_scaled_preview": ["reward.a2=1000", *AUGMENT, *PREVIEW],
     "a2_1000_scaled_powertrain_preview": ["reward.a2=1000", *AUGMENT, *POWERTRAIN, *PREVIEW],
+    "a2_1000_graded_scaled": ["reward.a2=1000", "reward.a2_per_mps=1000", *AUGMENT],
+    "graded_scaled": ["reward.a2_per_mps=1000", *AUGMENT],
     "a2_1000_scaled_ep20": ["reward.a2=1000", *AUGMENT, "train.episodes=20"],
     "a2_1000_scaled16_powertrain_ep20": ["reward.a2=1000", *AUGMENT_16, *POWERTRAIN,
                                          "train.episodes=20"],

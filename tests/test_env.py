@@ -54,6 +54,15 @@ def test_reward_penalties():
     assert missed.any() and low.all()
     np.testing.assert_allclose(rewards, -10.0 * missed - 0.1 * low)
 
+    # the graded miss term, not in the paper: -a2_per_mps x |cycle speed - achieved speed|
+    graded = PowerSplitEnv("prius", "udds", env_cfg={"init_soc": "cs"},
+                           reward_cfg={"a1": 0.0, "a2": 0.0, "a3": 0.0, "a2_per_mps": 2.0})
+    graded.reset(seed=0)
+    graded_rewards = [graded.step(np.array([-1.0]))[1] for _ in range(300)]
+    miss_mps = np.abs(graded.current_cycle.speed_mps[1:301] - graded.traces[1:, P.MPS_ACH])
+    assert miss_mps.max() > 1.0
+    np.testing.assert_allclose(graded_rewards, -2.0 * miss_mps)
+
 
 def test_action_maps():
     u = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])

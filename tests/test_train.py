@@ -96,6 +96,9 @@ def test_ctrl_c_saves_and_says_how_to_resume(short_cycle, tmp_path):
 @pytest.mark.parametrize(("args", "message"), [
     (["agent.foo=1"], "unknown config key 'agent.foo'"),
     (["reward.a1=-1"], "reward.a1=-1: must be a finite number >= 0"),
+    (["reward.a2_per_mps=-5"], "reward.a2_per_mps=-5: must be a finite number >= 0"),
+    (["env.preview_s=-1"], "env.preview_s=-1: must be an integer >= 0"),
+    (["env.observe_powertrain=maybe"], "env.observe_powertrain='maybe': allowed true, false"),
     (["agent.gamma=2"], "agent.gamma=2: must be in (0, 1]"),
     (["train.episodes=0"], "train.episodes=0: must be a positive integer"),
     (["agent.replay.type=fancy"], "agent.replay.type='fancy': allowed prioritized, uniform"),

@@ -10,3 +10,7 @@ a3: 0.1
 soc_ref: 0.65
 beta: 0.1
 speed_tol_mps: 0.01
+# Not in the paper: a further penalty per m/s of speed miss, per step. The paper's miss term is an
+# indicator, so a split that falls behind by less earns nothing over one that falls behind by
+# more; this term grades the miss (the DP's miss cost has the same form). 0 is the paper.
+a2_per_mps: 0.0
