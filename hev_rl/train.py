@@ -227,8 +227,14 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
             loop.total_steps += 1
             loop.episode_return += reward
             if loop.total_steps >= learning_starts and len(buffer) >= batch_size:
+                # Training progress for PER's beta, counted in episodes so that it reaches 1 at
+                # the end even when the cycle generator makes episodes shorter or longer; on the
+                # plain cycle this is total_steps / planned_steps exactly.
+                episode_steps = len(env.current_cycle) - 1
+                progress = ((loop.episode - 1) * steps_per_episode
+                            + loop.step * steps_per_episode / episode_steps) / planned_steps
                 for _ in range(int(cfg.agent.updates_per_step)):
-                    batch = buffer.sample(batch_size, progress=loop.total_steps / planned_steps)
+                    batch = buffer.sample(batch_size, progress=progress)
                     out = agent.update(batch)
                     buffer.update_priorities(batch.index, out["td_error"])
             bar.update(1)

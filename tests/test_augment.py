@@ -9,6 +9,7 @@ from hev_rl import load_cycle
 from hev_rl.errors import HevRlError
 from hev_rl.sim.augment import (
     add_speed_noise,
+    compress_time,
     concat_cycles,
     crop_cycle,
     make_cycle_sampler,
@@ -38,6 +39,19 @@ def test_crop_scale_and_noise():
     assert 0.2 < np.std(noisy.speed_mps[~stopped] - wltp.speed_mps[~stopped]) < 1.0
 
 
+def test_compress_time_keeps_speeds_scales_accelerations_and_shortens_the_trip():
+    wltp = load_cycle("wltp_c3")
+    fast = compress_time(wltp, 2.0)
+    assert len(fast) == (len(wltp) - 1) // 2 + 1 and np.all(np.diff(fast.time_s) == 1.0)
+    # every other sample of a 1 s cycle: the same speeds, at twice the acceleration
+    np.testing.assert_array_equal(fast.speed_mps, wltp.speed_mps[::2])
+    assert fast.speed_mps.max() == wltp.speed_mps.max()
+    assert np.abs(np.diff(fast.speed_mps)).max() > 1.8 * np.abs(np.diff(wltp.speed_mps)).max()
+    assert fast.distance_km == pytest.approx(wltp.distance_km / 2, rel=0.01)
+    odd = compress_time(wltp, 1.5)   # between samples: linear interpolation
+    np.testing.assert_allclose(odd.speed_mps[1], wltp.speed_mps[1:3].mean())
+
+
 def test_sampler_is_off_by_default_and_seeded_when_on():
     wltp = load_cycle("wltp_c3")
     assert make_cycle_sampler(wltp, {"enabled": False}) is None
@@ -55,6 +69,7 @@ def test_sampler_is_off_by_default_and_seeded_when_on():
     ({"crop_min_fraction": 0.0}, "crop_min_fraction=0.0: must be in"),
     ({"speed_noise_std_mps": -1.0}, "speed_noise_std_mps=-1.0: must be >= 0"),
     ({"speed_scale_max": 0.5}, "speed_scale_max=0.5: must be >= 1"),
+    ({"time_scale_max": 0.9}, "time_scale_max=0.9: must be >= 1"),
     ({"concat": ["nowhere"]}, "unknown cycle 'nowhere'"),
 ])
 def test_bad_augmentation_settings(cfg, message):

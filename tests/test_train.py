@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import torch
@@ -152,3 +153,24 @@ def test_training_on_generated_cycles_and_resuming_one(short_cycle, tmp_path):
     train(compose("train", resume), resume)
     pd.testing.assert_frame_equal(metrics(full).drop(columns="wall_s"),
                                   metrics(stopped).drop(columns="wall_s"), check_exact=True)
+
+
+def test_per_beta_anneals_to_one_over_episodes_of_any_length(short_cycle, tmp_path, monkeypatch):
+    """PER's progress is counted in episodes: it ends at 1 when the generator's crops make the
+    episodes shorter than the cycle, and rises steadily through the run."""
+    from hev_rl.agent.replay import PrioritizedReplayBuffer
+
+    seen: list[float] = []
+    original = PrioritizedReplayBuffer.sample
+
+    def recording(self, batch_size, progress):
+        seen.append(progress)
+        return original(self, batch_size, progress)
+
+    monkeypatch.setattr(PrioritizedReplayBuffer, "sample", recording)
+    augment = ["train.cycle_augment.enabled=true", "train.cycle_augment.crop_min_fraction=0.5",
+               "train.episodes=3"]
+    run = train(compose("train", quick(short_cycle, tmp_path / "run", *augment)))
+    assert metrics(run).env_steps.iloc[-1] < 3 * 200          # the crops did shorten episodes
+    assert seen[-1] == pytest.approx(1.0, abs=1e-12)
+    assert np.all(np.diff(seen) > 0) and 0 < seen[0] < 1

@@ -17,3 +17,5 @@ cycle_augment:
   speed_noise_std_mps: 0.0  # Gaussian noise on moving samples (smoothed), clipped at 0
   noise_smoothing_s: 5
   speed_scale_max: 1.0    # > 1: the whole trace driven U(1, this) times faster
+  time_scale_max: 1.0     # > 1: the trace played U(1, this) times faster in time (harder
+                          # accelerations at the same speeds, a shorter episode)

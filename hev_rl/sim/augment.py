@@ -1,5 +1,6 @@
-"""The cycle generator (the paper's section III-A): noisy, concatenated or cropped variants of a
-standard cycle, so that a policy sees more than one trace while it trains."""
+"""The cycle generator (the paper's section III-A): noisy, concatenated, cropped, speed-scaled or
+time-compressed variants of a standard cycle, so that a policy sees more than one trace while it
+trains."""
 
 from __future__ import annotations
 
@@ -44,6 +45,19 @@ def scale_speed(cyc: Cycle, factor: float) -> Cycle:
     return Cycle(f"{cyc.name}x{factor:.2f}", cyc.time_s, cyc.speed_mps * factor, cyc.grade)
 
 
+def compress_time(cyc: Cycle, factor: float) -> Cycle:
+    """The same speed profile played `factor` times faster: accelerations scale by `factor` and
+    speeds do not (speed scaling cannot give hard launches without absurd top speeds).
+    Resampled by linear interpolation onto steps of the cycle's own (first) time step."""
+    dt_s = float(cyc.time_s[1] - cyc.time_s[0])
+    span_s = (cyc.time_s[-1] - cyc.time_s[0]) / factor
+    time_s = np.arange(0.0, span_s + 1e-9, dt_s)
+    source_s = cyc.time_s[0] + time_s * factor
+    speed = np.interp(source_s, cyc.time_s, cyc.speed_mps)
+    grade = np.interp(source_s, cyc.time_s, cyc.grade)
+    return Cycle(f"{cyc.name}/t{factor:.2f}", time_s, speed, grade)
+
+
 def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
                        ) -> Callable[[np.random.Generator], Cycle] | None:
     """A function rng -> training cycle per `train.cycle_augment`, or None when disabled."""
@@ -54,12 +68,15 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
     noise_std = float(cfg.get("speed_noise_std_mps", 0.0))
     smoothing = int(cfg.get("noise_smoothing_s", 1))
     scale_max = float(cfg.get("speed_scale_max", 1.0))
+    time_scale_max = float(cfg.get("time_scale_max", 1.0))
     if not 0 < crop_min <= 1:
         raise HevRlError(f"train.cycle_augment.crop_min_fraction={crop_min}: must be in (0, 1]")
     if noise_std < 0:
         raise HevRlError(f"train.cycle_augment.speed_noise_std_mps={noise_std}: must be >= 0")
     if scale_max < 1:
         raise HevRlError(f"train.cycle_augment.speed_scale_max={scale_max}: must be >= 1")
+    if time_scale_max < 1:
+        raise HevRlError(f"train.cycle_augment.time_scale_max={time_scale_max}: must be >= 1")
 
     def sample(rng: np.random.Generator) -> Cycle:
         cyc = base
@@ -73,6 +90,8 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
             cyc = crop_cycle(cyc, start, start + length)
         if scale_max > 1:
             cyc = scale_speed(cyc, float(rng.uniform(1.0, scale_max)))
+        if time_scale_max > 1:
+            cyc = compress_time(cyc, float(rng.uniform(1.0, time_scale_max)))
         if noise_std > 0:
             cyc = add_speed_noise(cyc, noise_std, smoothing, rng)
         validate_trace(cyc.name, cyc.time_s, cyc.speed_mps, cyc.grade)
