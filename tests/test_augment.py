@@ -52,6 +52,17 @@ def test_compress_time_keeps_speeds_scales_accelerations_and_shortens_the_trip()
     np.testing.assert_allclose(odd.speed_mps[1], wltp.speed_mps[1:3].mean())
 
 
+def test_time_scale_share_compresses_that_share_of_episodes():
+    udds = load_cycle("udds")
+    cfg = {"enabled": True, "time_scale_max": 2.0}
+    lengths = [len(make_cycle_sampler(udds, {**cfg, "time_scale_share": share})(
+        np.random.default_rng(seed))) for share in (0.0, 0.5) for seed in range(40)]
+    never, half = lengths[:40], lengths[40:]
+    assert set(never) == {len(udds)}
+    compressed = sum(n < len(udds) for n in half)
+    assert 10 <= compressed <= 30      # binomial(40, 0.5): outside this about once in 1000
+
+
 def test_sampler_is_off_by_default_and_seeded_when_on():
     wltp = load_cycle("wltp_c3")
     assert make_cycle_sampler(wltp, {"enabled": False}) is None
@@ -70,6 +81,7 @@ def test_sampler_is_off_by_default_and_seeded_when_on():
     ({"speed_noise_std_mps": -1.0}, "speed_noise_std_mps=-1.0: must be >= 0"),
     ({"speed_scale_max": 0.5}, "speed_scale_max=0.5: must be >= 1"),
     ({"time_scale_max": 0.9}, "time_scale_max=0.9: must be >= 1"),
+    ({"time_scale_share": 1.5}, "time_scale_share=1.5: must be in"),
     ({"concat": ["nowhere"]}, "unknown cycle 'nowhere'"),
 ])
 def test_bad_augmentation_settings(cfg, message):

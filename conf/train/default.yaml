@@ -19,3 +19,4 @@ cycle_augment:
   speed_scale_max: 1.0    # > 1: the whole trace driven U(1, this) times faster
   time_scale_max: 1.0     # > 1: the trace played U(1, this) times faster in time (harder
                           # accelerations at the same speeds, a shorter episode)
+  time_scale_share: 1.0   # the share of episodes that are compressed (the rest: as given)

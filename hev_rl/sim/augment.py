@@ -69,6 +69,7 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
     smoothing = int(cfg.get("noise_smoothing_s", 1))
     scale_max = float(cfg.get("speed_scale_max", 1.0))
     time_scale_max = float(cfg.get("time_scale_max", 1.0))
+    time_scale_share = float(cfg.get("time_scale_share", 1.0))
     if not 0 < crop_min <= 1:
         raise HevRlError(f"train.cycle_augment.crop_min_fraction={crop_min}: must be in (0, 1]")
     if noise_std < 0:
@@ -77,6 +78,9 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
         raise HevRlError(f"train.cycle_augment.speed_scale_max={scale_max}: must be >= 1")
     if time_scale_max < 1:
         raise HevRlError(f"train.cycle_augment.time_scale_max={time_scale_max}: must be >= 1")
+    if not 0 <= time_scale_share <= 1:
+        raise HevRlError(f"train.cycle_augment.time_scale_share={time_scale_share}: must be in "
+                         "[0, 1]")
 
     def sample(rng: np.random.Generator) -> Cycle:
         cyc = base
@@ -91,7 +95,9 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
         if scale_max > 1:
             cyc = scale_speed(cyc, float(rng.uniform(1.0, scale_max)))
         if time_scale_max > 1:
-            cyc = compress_time(cyc, float(rng.uniform(1.0, time_scale_max)))
+            factor = float(rng.uniform(1.0, time_scale_max))
+            if time_scale_share == 1 or rng.random() < time_scale_share:
+                cyc = compress_time(cyc, factor)
         if noise_std > 0:
             cyc = add_speed_noise(cyc, noise_std, smoothing, rng)
         validate_trace(cyc.name, cyc.time_s, cyc.speed_mps, cyc.grade)
