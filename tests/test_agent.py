@@ -20,6 +20,18 @@ def agent_cfg():
     return compose("train", []).agent
 
 
+def random_batch(rng: np.random.Generator, n: int, reward: float | None = None,
+                 done: float = 0.0) -> Batch:
+    """n random transitions of the 4-feature state (unit importance weights); the reward is
+    random unless given."""
+    obs = rng.normal(size=(n, 4)).astype(np.float32)
+    action = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+    rewards = (rng.normal(size=n) if reward is None else np.full(n, reward)).astype(np.float32)
+    next_obs = rng.normal(size=(n, 4)).astype(np.float32)
+    return Batch(obs, action, rewards, next_obs, np.full(n, done, dtype=np.float32),
+                 np.ones(n, dtype=np.float32), np.arange(n))
+
+
 def test_polyak_update_is_a_convex_combination():
     torch.manual_seed(0)
     online, target = Actor(4, 1, [8]), Actor(4, 1, [8])
@@ -66,10 +78,7 @@ def test_update_fits_the_td_target(agent_cfg):
     agent = DDPG(4, 1, agent_cfg)
     rng = np.random.default_rng(0)
     n = 128
-    batch = Batch(rng.normal(size=(n, 4)).astype(np.float32),
-                  rng.uniform(-1, 1, (n, 1)).astype(np.float32),
-                  np.full(n, -50.0, dtype=np.float32), rng.normal(size=(n, 4)).astype(np.float32),
-                  np.ones(n, dtype=np.float32), np.ones(n, dtype=np.float32), np.arange(n))
+    batch = random_batch(rng, n, reward=-50.0, done=1.0)
     first = agent.update(batch)["td_error"]
     for _ in range(300):
         last = agent.update(batch)["td_error"]
@@ -85,10 +94,7 @@ def test_state_round_trip_continues_identically(agent_cfg):
     agent = DDPG(4, 1, agent_cfg)
     rng = np.random.default_rng(1)
     n = 32
-    batch = Batch(rng.normal(size=(n, 4)).astype(np.float32),
-                  rng.uniform(-1, 1, (n, 1)).astype(np.float32),
-                  rng.normal(size=n).astype(np.float32), rng.normal(size=(n, 4)).astype(np.float32),
-                  np.zeros(n, dtype=np.float32), np.ones(n, dtype=np.float32), np.arange(n))
+    batch = random_batch(rng, n)
     agent.update(batch)
     clone = DDPG(4, 1, agent_cfg)
     clone.load_state_dict(copy.deepcopy(agent.state_dict()))
@@ -112,10 +118,7 @@ def test_numpy_policy_follows_the_live_actor(agent_cfg):
     np.testing.assert_allclose(agent.act(obs), torch_act(), rtol=1e-5, atol=1e-6)
     n = 32
     rng = np.random.default_rng(1)
-    batch = Batch(rng.normal(size=(n, 4)).astype(np.float32),
-                  rng.uniform(-1, 1, (n, 1)).astype(np.float32), rng.normal(size=n).astype(np.float32),
-                  rng.normal(size=(n, 4)).astype(np.float32), np.zeros(n, dtype=np.float32),
-                  np.ones(n, dtype=np.float32), np.arange(n))
+    batch = random_batch(rng, n)
     before = agent.act(obs)
     for _ in range(5):
         agent.update(batch)

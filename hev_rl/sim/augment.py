@@ -96,6 +96,8 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
             cyc = scale_speed(cyc, float(rng.uniform(1.0, scale_max)))
         if time_scale_max > 1:
             factor = float(rng.uniform(1.0, time_scale_max))
+            # no extra draw when every episode is compressed: the same variants as before the
+            # share existed, so earlier runs with time_scale_max replay exactly
             if time_scale_share == 1 or rng.random() < time_scale_share:
                 cyc = compress_time(cyc, factor)
         if noise_std > 0:
