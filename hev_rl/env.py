@@ -29,6 +29,8 @@ from hev_rl.sim.vehicle import Vehicle
 
 ENV_ID = "hev_rl/PowerSplit-v0"
 ACTION_MAPS = ("linear", "deadband")
+# env.shield -> the loop's mode for the agent's action (hev_rl/sim/physics.py).
+SHIELD_MODES = {"none": P.ACTION, "fill": P.SHIELD_FILL, "hold": P.SHIELD_HOLD}
 REWARD_KEYS = ("a1", "a2", "a3", "soc_ref", "beta", "speed_tol_mps", "a2_per_mps")
 
 # Bounds of the paper's four features (SOC, cycle speed, cycle acceleration, achieved speed),
@@ -114,6 +116,15 @@ def step_reward(rows: np.ndarray, cycle_mps: np.ndarray, dt_s: np.ndarray,
             - coeffs["a2_per_mps"] * miss_mps)
 
 
+def shield_mode(shield: Any) -> int:
+    """env.shield -> the loop's mode (P.ACTION, P.SHIELD_FILL or P.SHIELD_HOLD)."""
+    if shield is False:  # a YAML file reads a bare `off` as false
+        shield = "none"
+    if not isinstance(shield, str) or shield not in SHIELD_MODES:
+        raise HevRlError(f"env.shield={shield!r}: allowed {', '.join(SHIELD_MODES)}")
+    return SHIELD_MODES[shield]
+
+
 def engine_share(u: np.ndarray, a_max: float, action_map: str) -> np.ndarray:
     """Agent action u in [-1, 1] -> engine power / cycle power in [0, a_max]."""
     u = np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0)
@@ -142,6 +153,7 @@ class _Runs:
                              f"{', '.join(ACTION_MAPS)}")
         if not float(self.cfg["a_max"]) > 0:
             raise HevRlError(f"env.a_max={self.cfg['a_max']}: must be > 0")
+        self.mode = shield_mode(self.cfg["shield"])
         self.observe_powertrain, self.preview_s = _check_observation_options(self.cfg)
         self.cycle_sampler = cycle_sampler
         self.n_runs = n_runs
@@ -203,7 +215,7 @@ class _Runs:
             sin_s[b], cos_s[b] = cyc.sin_slope[i], cyc.cos_slope[i]
             prev[b] = self.traces[b][i - 1]
         rows = np.empty_like(prev)
-        P.step_batch(self.veh.kernel, dt, mps, sin_s, cos_s, prev, share, P.ACTION, rows)
+        P.step_batch(self.veh.kernel, dt, mps, sin_s, cos_s, prev, share, self.mode, rows)
         truncated = np.zeros(n, dtype=bool)
         for b in range(n):
             self.index[b] += 1

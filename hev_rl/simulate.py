@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 
 from hev_rl.errors import HevRlError
-from hev_rl.sim import physics as P
 from hev_rl.sim.cycle import Cycle, load_cycle
 from hev_rl.sim.run import Result, check_init_soc, default_init_soc, result_from_traces, run_cycle
 from hev_rl.sim.vehicle import Vehicle, load_vehicle
@@ -39,14 +38,18 @@ def strategy_label(strategy) -> str:
 
 def simulate(vehicle: str | int | Vehicle, cycle: str | Path | Cycle,
              strategy: str | float | Sequence[float] | np.ndarray = "rule",
-             init_soc: float | None = None) -> Result:
+             init_soc: float | None = None, shield: str = "none") -> Result:
     """Run one vehicle over one cycle and return its metrics and per-step traces.
 
     strategy: "rule" (FASTSim's rule-based control), a number (the engine's share of the cycle
     power at every step), or an array of one action per step (len(cycle) - 1 values).
     init_soc: None for FASTSim's start (max_soc for PHEVs and BEVs, charge-balanced for HEVs,
     mid-window for conventional vehicles); else a SOC within the vehicle's window.
+    shield: how a number or an array is applied, as `env.shield` (none, fill, hold).
     """
+    from hev_rl.env import shield_mode
+
+    mode = shield_mode(shield)
     veh = resolve_vehicle(vehicle)
     cyc = resolve_cycle(cycle)
     passes = 0
@@ -65,13 +68,13 @@ def simulate(vehicle: str | int | Vehicle, cycle: str | Path | Cycle,
                     f"strategy={strategy!r}: allowed 'rule' or a number >= 0 (the engine's share "
                     "of the cycle power)"
                 ) from None
-            traces = run_cycle(veh, cyc, init, P.ACTION, np.full(len(cyc) - 1, action))
+            traces = run_cycle(veh, cyc, init, mode, np.full(len(cyc) - 1, action))
             strategy = action
     else:
         actions = np.asarray(strategy, dtype=float)
         if actions.ndim == 0:
             actions = np.full(len(cyc) - 1, float(actions))
-        traces = run_cycle(veh, cyc, init, P.ACTION, actions)
+        traces = run_cycle(veh, cyc, init, mode, actions)
     return result_from_traces(veh, cyc, strategy_label(strategy), traces, passes)
 
 
@@ -99,7 +102,7 @@ def simulate_from_config(cfg) -> tuple[Result, Path]:
     if not isinstance(strategy, str) and not float(strategy) >= 0:
         raise HevRlError(f"strategy={strategy}: the engine's share must be >= 0")
     result = simulate(veh, cyc, strategy if isinstance(strategy, str) else float(strategy),
-                      init_soc=cfg.init_soc)
+                      init_soc=cfg.init_soc, shield=cfg.shield)
     label = strategy_label(strategy).replace("=", "")
     run_dir = Path(cfg.run_dir) if cfg.run_dir else runs.default_run_dir(
         "simulate", cfg.vehicle.get("name") or veh.label, cyc.name, label)

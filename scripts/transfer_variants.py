@@ -25,7 +25,8 @@ AUGMENT = ["train.cycle_augment.enabled=true", "train.cycle_augment.speed_scale_
 AUGMENT_16 = ["train.cycle_augment.enabled=true", "train.cycle_augment.speed_scale_max=1.6"]
 POWERTRAIN = ["env.observe_powertrain=true"]
 PREVIEW = ["env.preview_s=5"]
-VARIANTS = {
+# Every set-up before the shield existed was measured with the paper's raw action.
+_UNSHIELDED = {
     "paper": [],
     "a2_1000": ["reward.a2=1000"],
     "a2_1000_scaled": ["reward.a2=1000", *AUGMENT],
@@ -68,6 +69,12 @@ VARIANTS = {
     "a2_1000_scaled_ep20": ["reward.a2=1000", *AUGMENT, "train.episodes=20"],
     "a2_1000_scaled16_powertrain_ep20": ["reward.a2=1000", *AUGMENT_16, *POWERTRAIN,
                                          "train.episodes=20"],
+}
+VARIANTS = {
+    # The defaults: the paper's reward and state, with the drivability shield (env.shield=hold).
+    "default": [],
+    "shield_fill": ["env.shield=fill"],
+    **{name: ["env.shield=none", *overrides] for name, overrides in _UNSHIELDED.items()},
 }
 ENERGY_CYCLES = ("wltp_c3", "udds", "hwfet")
 ENERGY_SLACK = 0.01

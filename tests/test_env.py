@@ -42,11 +42,13 @@ def test_episode_is_one_pass_ending_in_truncation_and_energy_term_sums_to_total(
 
 
 def test_reward_penalties():
-    env = PowerSplitEnv("prius", "udds", env_cfg={"init_soc": "cs"},
+    # Unshielded, all-electric from min_soc + 0.05: the battery empties and the car stalls.
+    unshielded = {"init_soc": "cs", "shield": "none"}
+    env = PowerSplitEnv("prius", "udds", env_cfg=unshielded,
                         reward_cfg={"a1": 0.0, "a2": 10.0, "a3": 0.1, "beta": 0.1})
     env.reset(seed=0)
     rewards = []
-    for _ in range(300):  # all-electric from min_soc + 0.05: the battery empties, the car stalls
+    for _ in range(300):
         rewards.append(env.step(np.array([-1.0]))[1])
     traces = env.traces[1:]
     missed = np.abs(env.current_cycle.speed_mps[1:301] - traces[:, P.MPS_ACH]) > 0.01
@@ -55,7 +57,7 @@ def test_reward_penalties():
     np.testing.assert_allclose(rewards, -10.0 * missed - 0.1 * low)
 
     # the graded miss term, not in the paper: -a2_per_mps x |cycle speed - achieved speed|
-    graded = PowerSplitEnv("prius", "udds", env_cfg={"init_soc": "cs"},
+    graded = PowerSplitEnv("prius", "udds", env_cfg=unshielded,
                            reward_cfg={"a1": 0.0, "a2": 0.0, "a3": 0.0, "a2_per_mps": 2.0})
     graded.reset(seed=0)
     graded_rewards = [graded.step(np.array([-1.0]))[1] for _ in range(300)]
@@ -146,6 +148,7 @@ def test_vector_env_steps_runs_like_single_envs_and_autoresets():
     ({"reward_cfg": {"a1": -1.0}}, r"reward.a1=-1.0: must be a finite number >= 0"),
     ({"reward_cfg": {"a9": 1.0}}, r"unknown reward key\(s\) \['a9'\]"),
     ({"env_cfg": {"action_map": "log"}}, "env.action_map='log': allowed linear, deadband"),
+    ({"env_cfg": {"shield": 1}}, "env.shield=1: allowed none, fill, hold"),
     ({"env_cfg": {"init_soc": 0.1}}, "init_soc=0.1 is outside"),
     ({"vehicle": 17}, "BEV without both an engine and an electric drive"),
 ])

@@ -1,7 +1,8 @@
 """Property tier: any action sequence keeps the vehicle within its physical limits.
 
 Actions (engine power / cycle power) are drawn at random per step, as constant runs, or as
-extremes; starts range over the SOC window. Tolerances are floating-point rounding only.
+extremes, and applied with or without the drivability shield; starts range over the SOC window.
+Tolerances are floating-point rounding only.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ def action_runs(draw):
     n_steps = len(resolve_cycle(cycle)) - 1
     kind = draw(st.sampled_from(["uniform", "blocks", "extremes"]))
     a_max = draw(st.sampled_from([1.0, 2.0]))
+    shield = draw(st.sampled_from(["none", "fill", "hold"]))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     if kind == "uniform":
         actions = rng.uniform(0, a_max, n_steps)
@@ -35,14 +37,14 @@ def action_runs(draw):
         actions = np.repeat(rng.uniform(0, a_max, n_steps // 50 + 1), 50)[:n_steps]
     else:
         actions = rng.choice([0.0, a_max], n_steps)
-    return vehicle, cycle, init_soc, actions
+    return vehicle, cycle, init_soc, actions, shield
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(action_runs())
 def test_random_actions_respect_limits(run):
-    vehicle, cycle, init_soc, actions = run
-    res = simulate(vehicle, cycle, strategy=actions, init_soc=init_soc)
+    vehicle, cycle, init_soc, actions, shield = run
+    res = simulate(vehicle, cycle, strategy=actions, init_soc=init_soc, shield=shield)
     veh = res.vehicle
     t = res.traces[1:]  # row 0 is the initial state
     soc = res.trace("soc")

@@ -22,6 +22,12 @@ what the battery can give (take) in that step; FASTSim's efficiency lookups are 
 so without the cap a draw just under a limit could land just over it. RULE mode is FASTSim's
 behaviour exactly, quirks included (noted where they matter).
 
+The SHIELD modes are ACTION with a drivability shield (`env.shield`): the engine gives at least
+what the motor cannot, and (SHIELD_HOLD) an engine the shield started stays on for the vehicle's
+min_fc_time_on at no less than min(cycle power, max_fc_eff_kw). Both rules are FASTSim's own
+control's, so the shield changes the action only where the split asked for would miss the trace
+or where FASTSim's control would keep a just-started engine running.
+
 Every quantity of a step is written into a row `out[SIGNAL]` (see `SIGNALS`); the row of step
 i-1 is the state that step i starts from. `step_batch` advances a batch of independent runs one
 step (vector RL environments, the dynamic-programming grid); `run_batch` drives whole cycles.
@@ -44,7 +50,9 @@ from numba import njit, prange, types
 from hev_rl.sim import constants as C
 
 RULE = 0
-ACTION = 1
+ACTION = 1        # the engine gives action x cycle power; what the motor cannot add is missed
+SHIELD_FILL = 2   # ACTION, and the engine also covers what the motor cannot give
+SHIELD_HOLD = 3   # SHIELD_FILL, and an engine the shield started keeps running (see step_one)
 
 SIGNALS = (
     "mps_ach",                # achieved speed at the end of the step, m/s
@@ -303,6 +311,11 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
     reached_buff = soc_prev >= veh.min_soc + veh.perc_high_acc_buf
     high_acc = soc_prev < veh.min_soc or (prev[HIGH_ACC_FC_ON] > 0.5 and not reached_buff)
     max_trac_mps = mps_prev + veh.max_trac_mps2 * dt_s
+    # Shield (ACTION modes only): is an engine that the shield started still in its minimum
+    # on-time? FC_FORCED_ON carries the shield's flag from step to step in these modes.
+    shield_hold = (mode == SHIELD_HOLD and prev[FC_FORCED_ON] > 0.5
+                   and prev[FC_TIME_ON_S] < veh.min_fc_time_on - dt_s)
+    shield_raised = False
 
     # 2. component limits
     cur_max_fc = min(veh.fc_max_kw,
@@ -355,7 +368,7 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
 
     aux_from_ess = aux_kw
     aux_from_fc = 0.0
-    if mode == ACTION:
+    if mode != RULE:
         # The battery carries the aux load while it can; the engine takes what it cannot.
         aux_from_ess = 0.0 if veh.no_elec_aux else min(aux_kw, cur_ess_max_out)
         aux_from_fc = min(aux_kw - aux_from_ess, max(cur_max_fc, 0.0))
@@ -382,8 +395,21 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
     trans_in_req = _trans_in(veh, trans_out_req)
 
     fc_for_traction = 0.0
-    if mode == ACTION:
-        fc_for_traction = min(action * max(trans_in_req, 0.0), max(cur_max_fc - aux_from_fc, 0.0))
+    if mode != RULE:
+        fc_for_traction = action * max(trans_in_req, 0.0)
+        if mode >= SHIELD_FILL:
+            # The shield: the engine gives at least what the motor cannot (FASTSim's control
+            # starts the engine exactly then), and, while an engine it started is in the
+            # vehicle's min_fc_time_on, at least min(cycle power, max_fc_eff_kw), the power that
+            # FASTSim's control asks of a forced-on engine. Without the hold the engine would
+            # drop to 0 between two steps of a launch and restart from 0 under its ramp limit.
+            motor_short_kw = trans_in_req - cur_max_mc_out
+            shield_raised = motor_short_kw > fc_for_traction
+            fc_floor = motor_short_kw
+            if shield_hold:
+                fc_floor = max(fc_floor, min(trans_in_req, veh.max_fc_eff_kw))
+            fc_for_traction = max(fc_for_traction, fc_floor)
+        fc_for_traction = min(fc_for_traction, max(cur_max_fc - aux_from_fc, 0.0))
         cur_max_trans_out = min((cur_max_mc_out + fc_for_traction) * veh.trans_eff,
                                 cur_max_trac / veh.trans_eff)
 
@@ -405,7 +431,7 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
     can_all_elec = False
     ess_desired_4fc_eff = 0.0
     ess_accel_regen_dischg = 0.0
-    if mode == ACTION:
+    if mode != RULE:
         if trans_in <= 0:
             fc_for_traction = 0.0
             mc_mech = -min(cur_max_mech_mc_in, -trans_in)
@@ -430,7 +456,7 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
     mc_elec = _mc_elec_kw_in(veh, mc_mech)
     if veh.ess_max_kw == 0 or veh.ess_max_kwh == 0:
         ess_out = 0.0
-    elif mode == ACTION:
+    elif mode != RULE:
         ess_out = mc_elec + aux_from_ess
     elif veh.is_h2fc:
         if trans_out >= 0:
@@ -454,7 +480,7 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
     # 7. engine
     if veh.fc_max_kw == 0:
         fc_out = 0.0
-    elif mode == ACTION:
+    elif mode != RULE:
         fc_out = fc_for_traction + aux_from_fc
     elif veh.is_h2fc:
         fc_out = min(cur_max_fc, max(0.0, mc_elec + aux_kw - ess_out))
@@ -462,8 +488,10 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
         fc_out = min(cur_max_fc, max(0.0, trans_in - mc_mech + aux_kw))
     else:
         fc_out = min(cur_max_fc, max(0.0, trans_in - mc_mech))
-    if mode == ACTION:
-        fc_time_on = prev[FC_TIME_ON_S] + dt_s if fc_out > 0 else 0.0
+    if mode != RULE:
+        # A held engine counts as on even in a step where it gives nothing (braking).
+        fc_time_on = prev[FC_TIME_ON_S] + dt_s if fc_out > 0 or shield_hold else 0.0
+        fc_forced_on = (shield_raised and fc_out > 0) or shield_hold
     # FASTSim tests `fc_kw_out_ach[i] == 0` here before it sets it for step i (it is still 0), so
     # the engine-on timer resets whenever the control could drive electrically and is not forced.
     elif can_all_elec and not fc_forced_on:

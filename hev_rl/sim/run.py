@@ -56,7 +56,7 @@ def run_cycle(veh: Vehicle, cyc: Cycle, init_soc: np.ndarray | float, mode: int 
     """Traces (B, T, N_SIGNALS) of B runs over `cyc` from the given initial SOCs."""
     init = np.atleast_1d(np.asarray(init_soc, dtype=np.float64))
     n_runs, n_steps = init.size, len(cyc)
-    if mode == P.ACTION:
+    if mode != P.RULE:
         if not veh.is_hybrid:
             raise HevRlError(
                 f"{veh.scenario_name} is a {veh.powertrain} without both an engine and an "
