@@ -2,7 +2,9 @@
 
 State (normalised): SOC over the vehicle's window, the cycle speed and acceleration of the step
 about to be taken, the achieved speed. Action: u in [-1, 1], mapped to the engine's share of the
-cycle power a in [0, a_max] (`env.action_map`). Reward: the paper's (see `conf/reward/paper.yaml`).
+cycle power a in [0, a_max] (`env.action_map`) and applied through the drivability shield
+(`env.shield`: the engine covers what the motor cannot; see `hev_rl/sim/physics.py`). Reward: the
+paper's (see `conf/reward/paper.yaml`).
 An episode is one pass over the drive cycle; its end is a truncation (the car did not "die"
 there), never a termination.
 

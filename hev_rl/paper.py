@@ -80,9 +80,17 @@ def table2_markdown(frame: pd.DataFrame) -> str:
             if has_dp:
                 if (vehicle, cycle, "dp") in cell.index:
                     dp = value(vehicle, cycle, "dp")
-                    behind = (value(vehicle, cycle, "rl_final", "max_speed_miss_mps")
-                              > value(vehicle, cycle, "dp", "max_speed_miss_mps") + TRACE_SLACK_MPS)
-                    row += [f"{dp:.3f}", "behind the trace" if behind else f"{100 * dp / rl:.1f} %"]
+                    rl_miss = value(vehicle, cycle, "rl_final", "max_speed_miss_mps")
+                    dp_miss = value(vehicle, cycle, "dp", "max_speed_miss_mps")
+                    if rl_miss > dp_miss + TRACE_SLACK_MPS:
+                        share = "behind the trace"
+                    elif dp_miss > rl_miss + TRACE_SLACK_MPS:
+                        # DP prices a miss (it solves the unshielded problem): its optimum
+                        # there is that of a vehicle that falls behind, so the share is no score.
+                        share = f"{100 * dp / rl:.1f} % (DP {dp_miss:.2f} m/s behind)"
+                    else:
+                        share = f"{100 * dp / rl:.1f} %"
+                    row += [f"{dp:.3f}", share]
                 else:
                     row += ["", ""]
             lines.append("| " + " | ".join(row) + " |")

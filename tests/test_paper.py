@@ -36,3 +36,20 @@ def test_table_has_every_vehicle_and_cycle_with_the_papers_numbers_beside_ours()
     detail = [line for line in lines if line.startswith("| ") and "%" in line]
     assert len(detail) == 25
     assert PAPER_TABLE_2["rule"]["wltp_c3"][3] == 3.78  # C-MAX, as printed in the paper
+
+
+def test_share_of_optimum_says_who_falls_behind():
+    """RL's share of the DP optimum is a score only where both hold the trace alike."""
+    frame = synthetic_table().set_index(["vehicle", "cycle", "strategy"]).sort_index()
+    frame.loc[("prius", "us06", "dp"), "max_speed_miss_mps"] = 0.72    # DP prices a miss
+    frame.loc[("volt", "us06", "rl_final"), "max_speed_miss_mps"] = 1.5  # RL falls behind
+    rows = {tuple(c.strip() for c in line.split("|")[1:3]): line.split("|")[-2].strip()
+            for line in table2_markdown(frame.reset_index()).splitlines() if line.count("|") > 10}
+
+    def share(vehicle: str, cycle: str) -> str:
+        kwh = frame.total_kwh
+        return f"{100 * kwh[vehicle, cycle, 'dp'] / kwh[vehicle, cycle, 'rl_final']:.1f} %"
+
+    assert rows[("Prius", "US06")] == share("prius", "us06") + " (DP 0.72 m/s behind)"
+    assert rows[("Volt", "US06")] == "behind the trace"
+    assert rows[("Volt", "UDDS")] == share("volt", "udds")

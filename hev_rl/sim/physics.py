@@ -311,11 +311,6 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
     reached_buff = soc_prev >= veh.min_soc + veh.perc_high_acc_buf
     high_acc = soc_prev < veh.min_soc or (prev[HIGH_ACC_FC_ON] > 0.5 and not reached_buff)
     max_trac_mps = mps_prev + veh.max_trac_mps2 * dt_s
-    # Shield (ACTION modes only): is an engine that the shield started still in its minimum
-    # on-time? FC_FORCED_ON carries the shield's flag from step to step in these modes.
-    shield_hold = (mode == SHIELD_HOLD and prev[FC_FORCED_ON] > 0.5
-                   and prev[FC_TIME_ON_S] < veh.min_fc_time_on - dt_s)
-    shield_raised = False
 
     # 2. component limits
     cur_max_fc = min(veh.fc_max_kw,
@@ -368,7 +363,13 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
 
     aux_from_ess = aux_kw
     aux_from_fc = 0.0
+    shield_hold = False
+    shield_raised = False
     if mode != RULE:
+        # Shield: is an engine that the shield started still in its minimum on-time?
+        # FC_FORCED_ON carries the shield's flag from step to step in the ACTION modes.
+        shield_hold = (mode == SHIELD_HOLD and prev[FC_FORCED_ON] > 0.5
+                       and prev[FC_TIME_ON_S] < veh.min_fc_time_on - dt_s)
         # The battery carries the aux load while it can; the engine takes what it cannot.
         aux_from_ess = 0.0 if veh.no_elec_aux else min(aux_kw, cur_ess_max_out)
         aux_from_fc = min(aux_kw - aux_from_ess, max(cur_max_fc, 0.0))
