@@ -67,6 +67,11 @@ def plot_runs(results: Mapping[str, Result], title: str = "") -> plt.Figure:
     return fig
 
 
+def _energy_and_miss(name: str, res: Result) -> str:
+    # The miss beside the energy: a strategy that falls behind uses less energy for it.
+    return f"{name} {res.total_kwh:.2f} kWh, miss {res.max_speed_miss_mps:.2f} m/s"
+
+
 def plot_transfer(results: Mapping[str, Mapping[str, Result]], title: str = "") -> plt.Figure:
     """The paper's transfer figure: a row per RL checkpoint, a column per cycle; cumulative
     energy of RL (blue) against rule-based (red; DP green where present), and the speed
@@ -81,11 +86,11 @@ def plot_transfer(results: Mapping[str, Mapping[str, Result]], title: str = "") 
             rl, rule = results[cycle][label], results[cycle]["rule"]
             for res, color, name in ((rule, COLORS["rule"], "rule"), (rl, COLORS["rl"], label)):
                 ax.plot(res.time_s, res.to_frame()["total_kwh_cum"], color=color, lw=1.2,
-                        label=f"{name} {res.total_kwh:.2f}")
+                        label=_energy_and_miss(name, res))
             if "dp" in results[cycle]:
                 dp = results[cycle]["dp"]
                 ax.plot(dp.time_s, dp.to_frame()["total_kwh_cum"], color=COLORS["dp"], lw=1.0,
-                        ls="--", label=f"dp {dp.total_kwh:.2f}")
+                        ls="--", label=_energy_and_miss("dp", dp))
             miss = ax.twinx()
             miss.plot(rl.time_s, rl.cycle_mps - rl.trace("mps_ach"), color="0.55", lw=0.7)
             miss.set_ylim(bottom=-0.05, top=max(1.0, float((rl.cycle_mps - rl.trace("mps_ach")).max()) * 1.1))
