@@ -166,5 +166,17 @@ def vehicle_from_config(node: Any):
     return veh
 
 
+def load_run_config(path: Path) -> DictConfig:
+    """A run folder's saved config.yaml, read as the code that wrote it meant it.
+
+    Runs saved before `env.shield` existed trained on the unshielded action; the current default
+    (hold) would evaluate or resume them in a different environment, so a missing key is none.
+    """
+    saved = OmegaConf.load(path)
+    if "env" in saved and "shield" not in saved.env:
+        saved.env.shield = "none"
+    return saved
+
+
 def to_yaml(cfg: DictConfig) -> str:
     return OmegaConf.to_yaml(cfg, resolve=True)

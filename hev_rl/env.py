@@ -26,13 +26,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from hev_rl.errors import HevRlError
 from hev_rl.sim import physics as P
 from hev_rl.sim.cycle import Cycle
-from hev_rl.sim.run import check_init_soc, default_init_soc
+from hev_rl.sim.run import check_init_soc, default_init_soc, shield_mode
 from hev_rl.sim.vehicle import Vehicle
 
 ENV_ID = "hev_rl/PowerSplit-v0"
 ACTION_MAPS = ("linear", "deadband")
-# env.shield -> the loop's mode for the agent's action (hev_rl/sim/physics.py).
-SHIELD_MODES = {"none": P.ACTION, "fill": P.SHIELD_FILL, "hold": P.SHIELD_HOLD}
 REWARD_KEYS = ("a1", "a2", "a3", "soc_ref", "beta", "speed_tol_mps", "a2_per_mps")
 
 # Bounds of the paper's four features (SOC, cycle speed, cycle acceleration, achieved speed),
@@ -116,15 +114,6 @@ def step_reward(rows: np.ndarray, cycle_mps: np.ndarray, dt_s: np.ndarray,
     low_soc = (coeffs["soc_ref"] - rows[:, P.SOC]) > coeffs["beta"]
     return (-coeffs["a1"] * drawn_kw * dt_s - coeffs["a2"] * missed - coeffs["a3"] * low_soc
             - coeffs["a2_per_mps"] * miss_mps)
-
-
-def shield_mode(shield: Any) -> int:
-    """env.shield -> the loop's mode (P.ACTION, P.SHIELD_FILL or P.SHIELD_HOLD)."""
-    if shield is False:  # a YAML file reads a bare `off` as false
-        shield = "none"
-    if not isinstance(shield, str) or shield not in SHIELD_MODES:
-        raise HevRlError(f"env.shield={shield!r}: allowed {', '.join(SHIELD_MODES)}")
-    return SHIELD_MODES[shield]
 
 
 def engine_share(u: np.ndarray, a_max: float, action_map: str) -> np.ndarray:

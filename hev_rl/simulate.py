@@ -9,7 +9,14 @@ import numpy as np
 
 from hev_rl.errors import HevRlError
 from hev_rl.sim.cycle import Cycle, load_cycle
-from hev_rl.sim.run import Result, check_init_soc, default_init_soc, result_from_traces, run_cycle
+from hev_rl.sim.run import (
+    Result,
+    check_init_soc,
+    default_init_soc,
+    result_from_traces,
+    run_cycle,
+    shield_mode,
+)
 from hev_rl.sim.vehicle import Vehicle, load_vehicle
 
 
@@ -45,11 +52,10 @@ def simulate(vehicle: str | int | Vehicle, cycle: str | Path | Cycle,
     power at every step), or an array of one action per step (len(cycle) - 1 values).
     init_soc: None for FASTSim's start (max_soc for PHEVs and BEVs, charge-balanced for HEVs,
     mid-window for conventional vehicles); else a SOC within the vehicle's window.
-    shield: how a number or an array is applied, as `env.shield` (none, fill, hold).
+    shield: how a number or an array is applied, as `env.shield` (none, fill, hold); "rule"
+    ignores it (FASTSim's control has its own engine rules).
     """
-    from hev_rl.env import shield_mode
-
-    mode = shield_mode(shield)
+    mode = shield_mode(shield, "shield")
     veh = resolve_vehicle(vehicle)
     cyc = resolve_cycle(cycle)
     passes = 0
@@ -75,7 +81,10 @@ def simulate(vehicle: str | int | Vehicle, cycle: str | Path | Cycle,
         if actions.ndim == 0:
             actions = np.full(len(cyc) - 1, float(actions))
         traces = run_cycle(veh, cyc, init, mode, actions)
-    return result_from_traces(veh, cyc, strategy_label(strategy), traces, passes)
+    label = strategy_label(strategy)
+    if label != "rule" and shield != "none":
+        label += f"+{shield}"  # the same split through the shield is another strategy
+    return result_from_traces(veh, cyc, label, traces, passes)
 
 
 def simulate_from_config(cfg) -> tuple[Result, Path]:
@@ -103,7 +112,7 @@ def simulate_from_config(cfg) -> tuple[Result, Path]:
         raise HevRlError(f"strategy={strategy}: the engine's share must be >= 0")
     result = simulate(veh, cyc, strategy if isinstance(strategy, str) else float(strategy),
                       init_soc=cfg.init_soc, shield=cfg.shield)
-    label = strategy_label(strategy).replace("=", "")
+    label = result.strategy.replace("=", "")
     run_dir = Path(cfg.run_dir) if cfg.run_dir else runs.default_run_dir(
         "simulate", cfg.vehicle.get("name") or veh.label, cyc.name, label)
     with runs.staged_dir(run_dir) as staging:

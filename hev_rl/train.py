@@ -30,7 +30,7 @@ from hev_rl.agent.ddpg import DDPG
 from hev_rl.agent.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 from hev_rl.agent.replay import PrioritizedReplayBuffer, ReplayBuffer
 from hev_rl.checkpoint import load_checkpoint, save_checkpoint, to_numpy
-from hev_rl.config import to_yaml, vehicle_from_config
+from hev_rl.config import load_run_config, to_yaml, vehicle_from_config
 from hev_rl.env import PowerSplitEnv
 from hev_rl.errors import HevRlError
 from hev_rl.evaluate import evaluate_policy
@@ -133,7 +133,7 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
                 f"the run's own config is {saved_path}"
             )
         given.append(key)
-    saved = OmegaConf.load(saved_path)
+    saved = load_run_config(saved_path)
     for key in given:  # what was said on this command line; the rest is the run's own
         OmegaConf.update(saved, key, OmegaConf.select(cfg, key), merge=False)
     saved.run_dir = str(run_dir)

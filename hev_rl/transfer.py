@@ -19,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from hev_rl import runs
 from hev_rl.agent.ddpg import DDPG
 from hev_rl.checkpoint import load_checkpoint
-from hev_rl.config import vehicle_from_config
+from hev_rl.config import load_run_config, vehicle_from_config
 from hev_rl.env import PowerSplitEnv, observation_dim
 from hev_rl.errors import HevRlError
 from hev_rl.evaluate import evaluate_policy
@@ -75,7 +75,7 @@ def open_run(run_dir: Path) -> TrainedRun:
     config_path = run_dir / "config.yaml"
     if not config_path.is_file():
         raise HevRlError(f"{run_dir} is not a training run (no config.yaml)")
-    cfg = OmegaConf.load(config_path)
+    cfg = load_run_config(config_path)
     return TrainedRun(run_dir, cfg, vehicle_from_config(cfg.vehicle), cycle_from_config(cfg.cycle))
 
 

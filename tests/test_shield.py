@@ -49,8 +49,9 @@ def test_shield_leaves_every_step_alone_until_the_split_would_fall_behind(vehicl
     if asked[P.FC_KW_OUT] < asked[P.CUR_MAX_FC_KW_OUT] - 1e-9:
         assert got[P.FC_KW_OUT] > asked[P.FC_KW_OUT]
         assert got[P.MPS_ACH] > asked[P.MPS_ACH]
-    else:
-        np.testing.assert_array_equal(got, asked)
+    else:  # the same row, but for the shield's flag (it tried)
+        keep = np.arange(P.N_SIGNALS) != P.FC_FORCED_ON
+        np.testing.assert_array_equal(got[keep], asked[keep])
 
 
 @pytest.mark.parametrize("vehicle", VEHICLES)
@@ -73,28 +74,29 @@ def test_shielded_run_falls_behind_only_with_engine_and_motor_at_their_limits(ve
 
 
 def test_hold_keeps_a_shield_started_engine_at_its_efficient_power_for_the_min_on_time():
+    """The hold's bookkeeping, re-derived step by step from each row's own limits (a naive
+    reference): flag = the shield raised the engine, or a hold goes on; a hold goes on while the
+    engine has been on for less than min_fc_time_on - dt, as FASTSim's forced-on engine."""
     veh = resolve_vehicle("prius")
     res = simulate(veh, "us06", 0.0, shield="hold")
-    t = res.traces
-    flagged = t[:, P.FC_FORCED_ON] > 0.5
-    starts = np.flatnonzero(flagged[1:] & ~flagged[:-1]) + 1
-    assert starts.size >= 2
-    for s in starts:
-        assert t[s - 1, P.FC_KW_OUT] == 0.0  # the agent asked for nothing: the shield started it
-        held = s + 1
-        while held < len(t) and t[held - 1, P.FC_FORCED_ON] > 0.5 and \
-                t[held - 1, P.FC_TIME_ON_S] < veh.min_fc_time_on - 1.0:
-            floor = min(t[held, P.TRANS_KW_IN_REQ], veh.max_fc_eff_kw,
-                        t[held, P.CUR_MAX_FC_KW_OUT])
-            if t[held, P.TRANS_KW_IN] > 0:
-                assert t[held, P.FC_KW_OUT] >= floor - 1e-9
-            else:
-                assert t[held, P.FC_KW_OUT] == 0.0  # braking: the engine gives nothing
-            held += 1
-        # the hold lasts the vehicle's minimum on-time, counted from the start
-        assert t[held - 1, P.FC_TIME_ON_S] <= veh.min_fc_time_on
-    # between holds, with the agent asking for nothing, the engine only runs when forced
-    assert np.all(t[~flagged, P.FC_KW_OUT] == 0.0)
+    t, dt = res.traces, np.diff(res.cycle.time_s)
+    flag, time_on, held_steps, starts = False, 0.0, 0, 0
+    for j in range(1, len(t)):
+        row = t[j]
+        hold = flag and time_on < veh.min_fc_time_on - dt[j - 1]
+        raised = (row[P.TRANS_KW_IN_REQ] - row[P.CUR_MAX_MC_KW_OUT] > 0) and row[P.FC_KW_OUT] > 0
+        if hold and row[P.TRANS_KW_IN] > 0:
+            floor = min(row[P.TRANS_KW_IN_REQ], veh.max_fc_eff_kw, row[P.CUR_MAX_FC_KW_OUT])
+            assert row[P.FC_KW_OUT] >= floor - 1e-9, j
+            held_steps += 1
+        elif not hold and not raised:
+            assert row[P.FC_KW_OUT] == 0.0, j  # the agent asked for nothing, nor did the shield
+        starts += raised and not flag
+        time_on = time_on + dt[j - 1] if row[P.FC_KW_OUT] > 0 or hold else 0.0
+        flag = raised or hold
+        assert (row[P.FC_FORCED_ON] > 0.5) == flag, j
+        assert row[P.FC_TIME_ON_S] == time_on, j
+    assert starts >= 2 and held_steps > 2 * (veh.min_fc_time_on - 1) - 10
 
 
 @pytest.mark.parametrize("vehicle", VEHICLES)

@@ -84,3 +84,25 @@ def test_run_with_the_engine_observed_transfers_and_reproduces_its_evaluation(tm
     recorded = pd.read_csv(run / "metrics.csv").iloc[-1]
     assert final.total_kwh == pytest.approx(recorded.total_kwh, rel=1e-12)
     assert final.max_speed_miss_mps == pytest.approx(recorded.max_speed_miss_mps, abs=1e-12)
+
+
+def test_a_run_saved_before_the_shield_is_read_unshielded(trained, tmp_path):
+    """Its config.yaml has no env.shield: it trained on the paper's action, and is evaluated
+    (and resumed) on it, not on today's default."""
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    from hev_rl.train import resume_config
+    from hev_rl.transfer import open_run
+
+    run, _ = trained
+    assert open_run(run).env_cfg["shield"] == "hold"  # today's runs keep what they trained on
+    old = tmp_path / "old"
+    shutil.copytree(run, old)
+    saved = OmegaConf.load(old / "config.yaml")
+    del saved.env["shield"]
+    (old / "config.yaml").write_text(OmegaConf.to_yaml(saved))
+    assert open_run(old).env_cfg["shield"] == "none"
+    resumed = compose("train", [f"train.resume={old}"])
+    assert resume_config(resumed, [f"train.resume={old}"]).env.shield == "none"

@@ -25,8 +25,9 @@ preview_s: 0
 # Drivability shield, applied to the agent's split before the step (hev_rl/sim/physics.py):
 #   none  the paper's action as it is: a split that gives the engine too little falls behind
 #   fill  the engine gives at least what the motor cannot (where FASTSim's control starts it)
-#   hold  fill, and an engine the shield started stays on for the vehicle's min_fc_time_on at
-#         min(cycle power, max_fc_eff_kw) or more, as FASTSim's control keeps a forced-on engine
+#   hold  fill, and an engine the shield had to raise stays on for the vehicle's min_fc_time_on
+#         at min(cycle power, max_fc_eff_kw) or more, about as FASTSim's control keeps a forced-on
+#         engine (it also gives idle_fc_kw at low demand; the hold does not)
 # The agent's share is applied unchanged wherever it keeps the trace. The reward still prices the
 # shield's fuel, but a missed trace can no longer be traded for energy. none is the paper's set-up.
 shield: hold

@@ -23,10 +23,11 @@ so without the cap a draw just under a limit could land just over it. RULE mode 
 behaviour exactly, quirks included (noted where they matter).
 
 The SHIELD modes are ACTION with a drivability shield (`env.shield`): the engine gives at least
-what the motor cannot, and (SHIELD_HOLD) an engine the shield started stays on for the vehicle's
-min_fc_time_on at no less than min(cycle power, max_fc_eff_kw). Both rules are FASTSim's own
-control's, so the shield changes the action only where the split asked for would miss the trace
-or where FASTSim's control would keep a just-started engine running.
+what the motor cannot, and (SHIELD_HOLD) an engine the shield had to raise (start, or top up)
+stays on for the vehicle's min_fc_time_on at no less than min(cycle power, max_fc_eff_kw). Both
+rules follow FASTSim's own control (its forced-on engine also gives idle_fc_kw at low demand,
+which the hold leaves out), so the shield changes the action only where the split asked for
+would miss the trace, and for the min on-time after that.
 
 Every quantity of a step is written into a row `out[SIGNAL]` (see `SIGNALS`); the row of step
 i-1 is the state that step i starts from. `step_batch` advances a batch of independent runs one
@@ -52,7 +53,7 @@ from hev_rl.sim import constants as C
 RULE = 0
 ACTION = 1        # the engine gives action x cycle power; what the motor cannot add is missed
 SHIELD_FILL = 2   # ACTION, and the engine also covers what the motor cannot give
-SHIELD_HOLD = 3   # SHIELD_FILL, and an engine the shield started keeps running (see step_one)
+SHIELD_HOLD = 3   # SHIELD_FILL, and an engine the shield raised keeps running (see step_one)
 
 SIGNALS = (
     "mps_ach",                # achieved speed at the end of the step, m/s
@@ -366,7 +367,7 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
     shield_hold = False
     shield_raised = False
     if mode != RULE:
-        # Shield: is an engine that the shield started still in its minimum on-time?
+        # Shield: is an engine that the shield raised still in its minimum on-time?
         # FC_FORCED_ON carries the shield's flag from step to step in the ACTION modes.
         shield_hold = (mode == SHIELD_HOLD and prev[FC_FORCED_ON] > 0.5
                        and prev[FC_TIME_ON_S] < veh.min_fc_time_on - dt_s)
@@ -400,8 +401,8 @@ def step_one(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, action, mode, out):
         fc_for_traction = action * max(trans_in_req, 0.0)
         if mode >= SHIELD_FILL:
             # The shield: the engine gives at least what the motor cannot (FASTSim's control
-            # starts the engine exactly then), and, while an engine it started is in the
-            # vehicle's min_fc_time_on, at least min(cycle power, max_fc_eff_kw), the power that
+            # starts the engine exactly then), and, while an engine it raised is in the
+            # vehicle's min_fc_time_on, at least min(cycle power, max_fc_eff_kw), about what
             # FASTSim's control asks of a forced-on engine. Without the hold the engine would
             # drop to 0 between two steps of a launch and restart from 0 under its ramp limit.
             motor_short_kw = trans_in_req - cur_max_mc_out

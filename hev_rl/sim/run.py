@@ -51,6 +51,20 @@ def check_init_soc(veh: Vehicle, init_soc: float) -> float:
     return value
 
 
+# env.shield -> the loop's mode for an action-driven run (hev_rl/sim/physics.py).
+SHIELD_MODES = {"none": P.ACTION, "fill": P.SHIELD_FILL, "hold": P.SHIELD_HOLD}
+
+
+def shield_mode(shield: object, key: str = "env.shield") -> int:
+    """env.shield -> the loop's mode (P.ACTION, P.SHIELD_FILL or P.SHIELD_HOLD); `key` names
+    the setting in the error."""
+    if shield is False:  # a YAML file reads a bare `off` as false
+        shield = "none"
+    if not isinstance(shield, str) or shield not in SHIELD_MODES:
+        raise HevRlError(f"{key}={shield!r}: allowed {', '.join(SHIELD_MODES)}")
+    return SHIELD_MODES[shield]
+
+
 def run_cycle(veh: Vehicle, cyc: Cycle, init_soc: np.ndarray | float, mode: int = P.RULE,
               actions: np.ndarray | None = None) -> np.ndarray:
     """Traces (B, T, N_SIGNALS) of B runs over `cyc` from the given initial SOCs."""
