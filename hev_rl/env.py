@@ -25,7 +25,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from hev_rl.errors import HevRlError
-from hev_rl.reward import make_reward, reward_type
+from hev_rl.reward import make_reward, resolve_equivalence_factor, reward_type
 from hev_rl.sim import physics as P
 from hev_rl.sim.cycle import Cycle
 from hev_rl.sim.run import check_init_soc, cs_start_soc, default_init_soc, shield_mode
@@ -157,8 +157,10 @@ class _Runs:
         self.veh = veh
         self.cycle = cycle
         self.cfg = _defaults("env", env_cfg)
-        self.reward = make_reward(veh, _defaults("reward", reward_cfg),
-                                  float(self.cfg["cs_soc_margin"]))
+        margin = float(self.cfg["cs_soc_margin"])
+        full_reward_cfg = resolve_equivalence_factor(veh, cycle, _defaults("reward", reward_cfg),
+                                                     self._init_soc(cycle), margin)
+        self.reward = make_reward(veh, full_reward_cfg, margin)
         if self.cfg["action_map"] not in ACTION_MAPS:
             raise HevRlError(f"env.action_map={self.cfg['action_map']!r}: allowed "
                              f"{', '.join(ACTION_MAPS)}")

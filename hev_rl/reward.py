@@ -12,8 +12,13 @@ equivalent_fuel (conf/reward/equivalent_fuel.yaml): the cost ECMS minimises, wit
   fuel that a kWh taken now costs later), so with it the value of the battery's charge is in
   the step's own reward, and the feedback on the SOC at the step's start (adaptive ECMS) keeps
   the charge sustained. s0 = "auto" is 1 / fc_peak_eff: a battery kWh replaced by the engine at
-  its best efficiency. It is a property of the vehicle, not of a cycle (ECMS's bisection fits s
-  to each cycle; the reward cannot). Results are reported in FASTSim's metrics all the same.
+  its best efficiency, a property of the vehicle. s0 = "fit" is the mean price of charge on the
+  training cycle: the s0 at which the reward's own greedy policy keeps the SOC at soc_ref on
+  average over that cycle, so that the feedback term averages zero (`fit_equivalence_factor`).
+  It is fitted once, on the cycle the environment is built on (training: the training cycle),
+  and `hev-rl train` writes the number into the run's config.yaml, so that every evaluation
+  of the run uses the training cycle's s0 (ECMS's bisection fits s to each cycle it drives; the
+  reward cannot know the cycle ahead). Results are reported in FASTSim's metrics all the same.
 """
 
 from __future__ import annotations
@@ -26,10 +31,13 @@ import numpy as np
 
 from hev_rl.errors import HevRlError
 from hev_rl.sim import physics as P
+from hev_rl.sim.cycle import Cycle
 from hev_rl.sim.run import cs_start_soc
 from hev_rl.sim.vehicle import Vehicle
 
 REWARD_TYPES = ("paper", "equivalent_fuel")
+# reward.equivalence_factor: a number, or one of these (resolved per vehicle, see above).
+EQUIVALENCE_RULES = ("auto", "fit")
 # The keys each type reads (and `type`); any other key is an error.
 REWARD_KEYS = {
     "paper": ("a1", "a2", "a3", "soc_ref", "beta", "speed_tol_mps", "a2_per_mps"),
@@ -99,5 +107,47 @@ def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: floa
             value = cs_start_soc(veh, float(cs_soc_margin))
         elif key == "equivalence_factor" and value == "auto":
             value = 1.0 / veh.fc_peak_eff
+        elif key == "equivalence_factor" and value == "fit":
+            raise HevRlError("reward.equivalence_factor=fit needs a cycle to fit on: resolve it "
+                             "with hev_rl.reward.resolve_equivalence_factor first")
+        elif key == "equivalence_factor" and isinstance(value, str):
+            raise HevRlError(f"reward.equivalence_factor={value!r}: allowed a number >= 0 or "
+                             f"{', '.join(EQUIVALENCE_RULES)}")
         coeffs[key] = _number(key, value)
     return Reward(kind, coeffs, max(veh.max_soc - veh.min_soc, 1e-9))
+
+
+def fit_equivalence_factor(veh: Vehicle, cyc: Cycle, init_soc: float, soc_ref: float,
+                           soc_feedback: float) -> float:
+    """The s0 at which the equivalent-fuel reward's greedy policy (ECMS, one step's look-ahead,
+    with the reward's SOC feedback around `soc_ref`) driving `cyc` from `init_soc` holds the SOC
+    at `soc_ref` on average: there the feedback term averages zero, and s0 is the cycle's mean
+    price of charge. Fitting the final SOC instead over-prices charge for a vehicle whose cycle
+    ends in a climb it cannot power alone: the 2016 BMW i3 REx on WLTP-C3's extra-high phase,
+    s0 2.98 against 2.63 here, at which its greedy policy reaches 93 % of DP on UDDS instead of
+    98 % (scripts/equivalence_factor.py --s0 fit,final)."""
+    from hev_rl.optimal.ecms import bisect_equivalence, mean_soc
+    from hev_rl.optimal.problem import default_settings, make_problem
+
+    settings = default_settings(ecms_soc_feedback=float(soc_feedback))
+    problem = make_problem(veh, cyc, float(init_soc), settings)
+    reference = np.full(len(cyc), float(soc_ref))
+    s0, _, _, _ = bisect_equivalence(problem, reference, mean_soc, float(soc_ref),
+                                     settings.ecms_s_low, settings.ecms_s_high)
+    return float(s0)
+
+
+def resolve_equivalence_factor(veh: Vehicle, cyc: Cycle, reward_cfg: Mapping[str, Any],
+                               init_soc: float, cs_soc_margin: float) -> dict[str, Any]:
+    """`reward_cfg` with equivalence_factor "fit" replaced by its value on `cyc` from `init_soc`
+    (rounded to 1e-4; other configs are returned as they are)."""
+    cfg = dict(reward_cfg)
+    if reward_type(cfg) != "equivalent_fuel" or cfg.get("equivalence_factor") != "fit":
+        return cfg
+    soc_ref = cfg["soc_ref"]
+    soc_ref = cs_start_soc(veh, float(cs_soc_margin)) if soc_ref == "cs" else _number(
+        "soc_ref", soc_ref)
+    feedback = _number("soc_feedback", cfg["soc_feedback"])
+    cfg["equivalence_factor"] = round(fit_equivalence_factor(veh, cyc, init_soc, soc_ref,
+                                                             feedback), 4)
+    return cfg

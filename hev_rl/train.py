@@ -176,6 +176,11 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     reward_cfg = OmegaConf.to_container(cfg.reward, resolve=True)
     sampler = make_cycle_sampler(cyc, OmegaConf.to_container(cfg.train.cycle_augment))
     env = PowerSplitEnv(veh, cyc, env_cfg, reward_cfg, sampler)
+    if reward_cfg.get("equivalence_factor") == "fit":
+        # The environment fitted it on the training cycle from the run's start; saved as a
+        # number, so that every later evaluation of the run (on any cycle) prices charge alike.
+        reward_cfg["equivalence_factor"] = env.runs.reward.coeffs["equivalence_factor"]
+        cfg.reward.equivalence_factor = reward_cfg["equivalence_factor"]
     if resuming:
         run_dir = Path(cfg.run_dir)
     else:

@@ -42,11 +42,15 @@ def _train(vehicle: str, seed: int, out: Path, overrides: list[str]) -> dict:
     run_dir = out / "runs" / f"{vehicle}_s{seed}"
     cfg = compose("train", ["experiment=cs", f"vehicle={vehicle}", f"seed={seed}",
                             "train.progress=false", f"run_dir={run_dir}", *overrides])
-    began = time.perf_counter()
+    began, began_cpu = time.perf_counter(), time.process_time()
     train(cfg)
     wall_s = time.perf_counter() - began
+    # CPU time of this process alone: what the training costs on one core, whatever else the
+    # machine runs meanwhile (wall time on a shared machine is not).
+    cpu_s = time.process_time() - began_cpu
     last = pd.read_csv(run_dir / "metrics.csv").iloc[-1]
     return {"vehicle": vehicle, "seed": seed, "run_dir": str(run_dir), "wall_s": wall_s,
+            "cpu_s": cpu_s,
             "env_steps": int(last.env_steps), "updates": int(last.updates),
             "env_steps_per_s": last.env_steps / wall_s, "updates_per_s": last.updates / wall_s}
 
@@ -59,6 +63,7 @@ def _earlier(vehicle: str, seed: int, out: Path, overrides: list[str]) -> dict:
         raise SystemExit(f"error: {run_dir} has no final checkpoint: train it first")
     last = pd.read_csv(run_dir / "metrics.csv").iloc[-1]
     return {"vehicle": vehicle, "seed": seed, "run_dir": str(run_dir), "wall_s": last.wall_s,
+            "cpu_s": float("nan"),
             "env_steps": int(last.env_steps), "updates": int(last.updates),
             "env_steps_per_s": last.env_steps / last.wall_s,
             "updates_per_s": last.updates / last.wall_s}
@@ -188,10 +193,11 @@ def main() -> None:
                   f"dSOC {row.final_soc - row.init_soc:+.3f})")
         print(f"\ncells passed: {int(result.passed.sum())} / {len(result)}")
         print("\ntraining (one process per run, one torch thread):")
-        print(trains[["vehicle", "seed", "wall_s", "env_steps_per_s", "updates_per_s"]]
-              .to_string(index=False))
+        print(trains[["vehicle", "seed", "wall_s", "cpu_s", "env_steps_per_s", "updates_per_s"]]
+              .round(1).to_string(index=False))
         print(f"median training wall {trains.wall_s.median():.0f} s (max {trains.wall_s.max():.0f}"
-              f" s), {trains.env_steps_per_s.median():.0f} env steps/s, "
+              f" s), CPU {trains.cpu_s.median():.0f} s (max {trains.cpu_s.max():.0f} s), "
+              f"{trains.env_steps_per_s.median():.0f} env steps/s, "
               f"{trains.updates_per_s.median():.0f} updates/s; benchmark wall "
               f"{time.perf_counter() - began:.0f} s with {args.jobs} jobs")
     result.to_csv(out / "bench_cs.csv", index=False)

@@ -180,9 +180,17 @@ def compose_problem(experiment: str, vehicle: str, seed: int, episodes: int | No
     # Scored from the charge-sustaining start whatever the training start, so that the two
     # experiments' tables share one reference (DP, charge-sustaining, from the same SOC).
     score_env_cfg = {**env_cfg, "init_soc": "cs"}
-    return Problem(cfg, vehicle_from_config(cfg.vehicle), cycle_from_config(cfg.cycle), env_cfg,
-                   OmegaConf.to_container(cfg.reward, resolve=True), score_env_cfg,
-                   int(cfg.train.episodes))
+    veh, cyc = vehicle_from_config(cfg.vehicle), cycle_from_config(cfg.cycle)
+    # reward.equivalence_factor=fit: fitted once on the training cycle, as `hev-rl train` does,
+    # so that every learner trains on the same reward and scoring never refits it.
+    from hev_rl.env import PowerSplitEnv
+
+    reward_cfg = OmegaConf.to_container(cfg.reward, resolve=True)
+    if reward_cfg.get("equivalence_factor") == "fit":
+        fitted = PowerSplitEnv(veh, cyc, env_cfg, reward_cfg).runs.reward.coeffs
+        reward_cfg["equivalence_factor"] = fitted["equivalence_factor"]
+        cfg.reward.equivalence_factor = fitted["equivalence_factor"]
+    return Problem(cfg, veh, cyc, env_cfg, reward_cfg, score_env_cfg, int(cfg.train.episodes))
 
 
 class Scorer:

@@ -2,14 +2,19 @@
 
     python scripts/equivalence_factor.py [--vehicles prius,volt,cmax,i3,sonata]
                                          [--cycles wltp_c3,udds,hwfet,nedc,us06]
-                                         [--feedback 5,20,50] [--refs outputs/bench/cs/refs.csv]
+                                         [--feedback 5,20,50] [--s0 auto,fit,final]
+                                         [--refs outputs/bench/cs/refs.csv]
 
 A policy that maximised the `equivalent_fuel` reward step by step would be the greedy ECMS with
-s = s0 + k (SOC_ref - SOC) / window, s0 = 1 / fc_peak_eff (reward.equivalence_factor: auto),
-k = reward.soc_feedback: no bisection of s per cycle, as the reward cannot have one. Its SOC-
-corrected fuel against DP's, and its end SOC against the start, is what the reward allows an
-agent at best (to one step's look-ahead), and why k = 20 was chosen. DP's fuel is read from
---refs (scripts/bench_cs.py's refs.csv) when given, else solved here.
+s = s0 + k (SOC_ref - SOC) / window, k = reward.soc_feedback: no bisection of s per cycle, as
+the reward cannot have one. s0 by --s0:
+  auto   1 / fc_peak_eff (reward.equivalence_factor: auto), a property of the vehicle;
+  fit    the reward's `fit`: the s0 whose greedy run keeps the SOC at the reference on average
+         over the training cycle (the first of --cycles), used unchanged on every cycle;
+  final  the same fit, but of the final SOC instead of the mean (what ECMS's bisection does).
+Its SOC-corrected fuel against DP's, and its end SOC against the start, is what the reward
+allows an agent at best (to one step's look-ahead), and why k = 20 and s0 = fit were chosen.
+DP's fuel is read from --refs (scripts/bench_cs.py's refs.csv) when given, else solved here.
 """
 
 from __future__ import annotations
@@ -25,42 +30,61 @@ def main() -> None:
     parser.add_argument("--vehicles", default="prius,volt,cmax,i3,sonata")
     parser.add_argument("--cycles", default="wltp_c3,udds,hwfet,nedc,us06")
     parser.add_argument("--feedback", default="5,20,50")
+    parser.add_argument("--s0", default="auto,fit,final")
     parser.add_argument("--refs", default=None)
     args = parser.parse_args()
 
     from hev_rl.optimal import optimal
-    from hev_rl.optimal.ecms import greedy_pass
+    from hev_rl.optimal.ecms import bisect_equivalence, final_soc, greedy_pass
     from hev_rl.optimal.problem import default_settings, make_problem
+    from hev_rl.reward import fit_equivalence_factor
     from hev_rl.sim import physics as P
     from hev_rl.sim.run import result_from_traces
     from hev_rl.simulate import resolve_cycle, resolve_vehicle
 
     refs = pd.read_csv(args.refs) if args.refs else None
+    cycles = args.cycles.split(",")
+    rules = args.s0.split(",")
+    unknown = set(rules) - {"auto", "fit", "final"}
+    if unknown:
+        parser.error(f"--s0 {sorted(unknown)}: allowed auto, fit, final")
     rows = []
     for name in args.vehicles.split(","):
         veh = resolve_vehicle(name)
-        s0 = 1.0 / veh.fc_peak_eff
-        for cycle in args.cycles.split(","):
-            cyc = resolve_cycle(cycle)
+        dp_kwh = {}
+        for cycle in cycles:
             if refs is not None:
                 hit = refs[(refs.vehicle == name) & (refs.cycle == cycle) & (refs.strategy == "dp")]
-                dp_kwh = float(hit.soc_corrected_fuel_kwh.iloc[0])
+                dp_kwh[cycle] = float(hit.soc_corrected_fuel_kwh.iloc[0])
             else:
-                dp_kwh = optimal(veh, cyc, "dp", "cs").soc_corrected_fuel_kwh
-            for k in (float(x) for x in args.feedback.split(",")):
-                problem = make_problem(veh, cyc, "cs", default_settings(ecms_soc_feedback=k))
-                reference = np.full(len(cyc), problem.init_soc)
-                traces, _ = greedy_pass(problem, s0, reference)
-                res = result_from_traces(veh, cyc, "greedy", traces[None])
-                rows.append({"vehicle": name, "cycle": cycle, "s0": s0, "k": k,
-                             "share_of_dp_pct": 100 * dp_kwh / res.soc_corrected_fuel_kwh,
-                             "d_soc": float(traces[-1, P.SOC] - traces[0, P.SOC]),
-                             "max_miss_mps": res.max_speed_miss_mps})
+                dp_kwh[cycle] = optimal(veh, resolve_cycle(cycle), "dp", "cs").soc_corrected_fuel_kwh
+        for k in (float(x) for x in args.feedback.split(",")):
+            settings = default_settings(ecms_soc_feedback=k)
+            train = make_problem(veh, resolve_cycle(cycles[0]), "cs", settings)
+            sustain = np.full(len(train.cycle), train.init_soc)
+            for rule in rules:
+                if rule == "auto":
+                    s0 = 1.0 / veh.fc_peak_eff
+                elif rule == "fit":
+                    s0 = fit_equivalence_factor(veh, train.cycle, train.init_soc, train.init_soc, k)
+                else:
+                    s0 = bisect_equivalence(train, sustain, final_soc, train.init_soc,
+                                            settings.ecms_s_low, settings.ecms_s_high)[0]
+                for cycle in cycles:
+                    cyc = resolve_cycle(cycle)
+                    problem = make_problem(veh, cyc, "cs", settings)
+                    traces, _ = greedy_pass(problem, s0, np.full(len(cyc), problem.init_soc))
+                    res = result_from_traces(veh, cyc, "greedy", traces[None])
+                    rows.append({"vehicle": name, "cycle": cycle, "s0_rule": rule, "s0": s0,
+                                 "k": k,
+                                 "share_of_dp_pct": 100 * dp_kwh[cycle] / res.soc_corrected_fuel_kwh,
+                                 "d_soc": float(traces[-1, P.SOC] - traces[0, P.SOC]),
+                                 "max_miss_mps": res.max_speed_miss_mps})
     frame = pd.DataFrame(rows)
     with pd.option_context("display.width", 200, "display.max_rows", 500):
         print(frame.round(4).to_string(index=False))
-        print("\nper k: worst share of DP, largest |end SOC - start|")
-        print(frame.groupby("k").agg(worst_share_pct=("share_of_dp_pct", "min"),
+        print("\nper s0 rule and k: worst share of DP, largest |end SOC - start|")
+        print(frame.groupby(["s0_rule", "k"]).agg(worst_share_pct=("share_of_dp_pct", "min"),
                                      median_share_pct=("share_of_dp_pct", "median"),
                                      max_abs_d_soc=("d_soc", lambda d: d.abs().max()))
               .round(3).to_string())

@@ -10,7 +10,7 @@ from omegaconf import OmegaConf
 from hev_rl.config import compose
 from hev_rl.env import PowerSplitEnv, engine_kw_share
 from hev_rl.errors import HevRlError
-from hev_rl.reward import make_reward
+from hev_rl.reward import fit_equivalence_factor, make_reward
 from hev_rl.sim import physics as P
 from hev_rl.simulate import resolve_cycle, resolve_vehicle, simulate
 from hev_rl.train import episode_start
@@ -108,7 +108,7 @@ def test_band_soc_observation_is_centred_on_the_sustaining_target():
 
 def test_equivalent_fuel_reward_by_hand():
     veh = resolve_vehicle("prius")
-    cfg = OmegaConf.to_container(_cs_cfg().reward, resolve=True)
+    cfg = OmegaConf.to_container(_cs_cfg("reward.equivalence_factor=auto").reward, resolve=True)
     cfg["a2_per_mps"] = 3.0
     reward = make_reward(veh, cfg, 0.05)
     prev = np.zeros((2, P.N_SIGNALS))
@@ -123,6 +123,36 @@ def test_equivalent_fuel_reward_by_hand():
     np.testing.assert_allclose(r, [-(40.0 - 5.0 * s0), -(12.0 * s_low) * 2.0 - 3.0 * 0.5])
     # Below the target a battery kWh costs more: the feedback's sign.
     assert s_low > s0
+
+
+@pytest.mark.parametrize("vehicle", ["prius", "i3"])
+def test_the_fitted_equivalence_factor_holds_the_mean_soc_at_the_reference(vehicle):
+    """reward.equivalence_factor=fit is the root of mean SOC(s0) = soc_ref for the reward's greedy
+    policy on the cycle: there, and on either side of it, checked with the greedy pass itself."""
+    from hev_rl.optimal.ecms import greedy_pass
+    from hev_rl.optimal.problem import default_settings, make_problem
+
+    veh, cyc = resolve_vehicle(vehicle), resolve_cycle("udds")
+    cfg = OmegaConf.to_container(_cs_cfg().reward, resolve=True)
+    assert cfg["equivalence_factor"] == "fit"
+    env = PowerSplitEnv(veh, cyc, OmegaConf.to_container(_cs_cfg().env, resolve=True), cfg)
+    start = env.runs.init_soc
+    s0 = env.runs.reward.coeffs["equivalence_factor"]
+    problem = make_problem(veh, cyc, start, default_settings(ecms_soc_feedback=cfg["soc_feedback"]))
+    reference = np.full(len(cyc), start)
+
+    def mean_soc(s: float) -> float:
+        return float(greedy_pass(problem, s, reference)[0][:, P.SOC].mean())
+
+    assert abs(mean_soc(s0) - start) <= problem.settings.cs_soc_tol
+    assert mean_soc(s0 - 0.3) < mean_soc(s0) < mean_soc(s0 + 0.3)
+    # Not the vehicle constant: fit moves with the cycle (UDDS against WLTP-C3).
+    assert abs(s0 - fit_equivalence_factor(veh, resolve_cycle("wltp_c3"), start, start,
+                                           cfg["soc_feedback"])) > 1e-3
+    with pytest.raises(HevRlError, match="equivalence_factor=fit needs a cycle"):
+        make_reward(veh, cfg, 0.05)
+    with pytest.raises(HevRlError, match="allowed a number >= 0 or auto, fit"):
+        make_reward(veh, {**cfg, "equivalence_factor": "fitt"}, 0.05)
 
 
 def test_training_starts_spread_around_the_target_and_follow_the_seed():
@@ -163,6 +193,17 @@ def test_a_short_cs_training_ends_near_its_start_soc(short_cycle, tmp_path):
     traces = ev.result.traces
     assert traces[:, P.FC_KW_OUT].max() > 1.0
     assert abs(traces[-1, P.SOC] - traces[0, P.SOC]) < 0.05
+    # equivalence_factor=fit: fitted on the training cycle and saved as that number, so that
+    # evaluations on other cycles do not refit it on the cycle they drive.
+    start = run.init_soc(run.cycle)
+    saved_s0 = run.reward_cfg["equivalence_factor"]
+    assert saved_s0 == round(fit_equivalence_factor(run.vehicle, run.cycle, start, start,
+                                                    cfg.reward.soc_feedback), 4)
+    other = resolve_cycle("hwfet")
+    assert abs(fit_equivalence_factor(run.vehicle, other, start, start,
+                                      cfg.reward.soc_feedback) - saved_s0) > 0.01
+    env = PowerSplitEnv(run.vehicle, other, run.env_cfg, run.reward_cfg)
+    assert env.runs.reward.coeffs["equivalence_factor"] == saved_s0
 
     # transfer --optimal on it: every strategy from the run's own start, DP's share of it.
     from hev_rl.transfer import transfer

@@ -82,6 +82,10 @@ def lowest_soc(traces: np.ndarray) -> float:
     return float(traces[:, P.SOC].min())
 
 
+def mean_soc(traces: np.ndarray) -> float:
+    return float(traces[:, P.SOC].mean())
+
+
 def bisect_equivalence(problem: Problem, soc_reference: np.ndarray, measure, target_soc: float,
                        s_low: float, s_high: float, feedback_scale: float = 1.0
                        ) -> tuple[float, np.ndarray, float, int]:
