@@ -99,6 +99,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--score-every", default=str(peers.score_every_episodes),
                         help="score every this many episodes (and after the last)")
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--jobs", default="1",
+                        help="cells trained at once, each in its own process on one core "
+                             "(wall_s stays one core's time as long as jobs <= cores)")
     args = parser.parse_args(argv)
     if args.out is None:
         # Two experiments' tables must not overwrite each other.
@@ -120,6 +123,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         args.episodes = _non_negative_int(args.episodes, "--episodes")
         if args.episodes == 0:
             raise InputError("--episodes=0: must be an integer >= 1")
+    args.jobs = _non_negative_int(args.jobs, "--jobs")
+    if args.jobs == 0:
+        raise InputError("--jobs=0: must be an integer >= 1")
     args.score_every = _non_negative_int(args.score_every, "--score-every")
     if args.score_every == 0:
         raise InputError("--score-every=0: must be an integer >= 1")
@@ -594,6 +600,18 @@ def write_outputs(out: Path, curve_new: pd.DataFrame, experiment: str) -> Path:
 
 # ---------------------------------------------------------------------------------------------
 
+_DP_CACHE: dict = {}  # per process: DP once per (vehicle, cycle)
+
+
+def _run_one_cell(cell: tuple) -> pd.DataFrame:
+    """One learner on one (vehicle, seed), composed and scored in the calling process."""
+    experiment, vehicle, seed, episodes, algo, settings, cycles, score_every = cell
+    problem = compose_problem(experiment, vehicle, seed, episodes)
+    frame = run_cell(algo, settings, problem, Scorer(problem, list(cycles), _DP_CACHE),
+                     score_every)
+    return frame
+
+
 def main(argv: list[str] | None = None) -> int:
     from hev_rl.errors import HevRlError
 
@@ -614,20 +632,28 @@ def main(argv: list[str] | None = None) -> int:
     # Our agent has one set of settings: the experiment's config.
     learners = [(a, s) for a in args.algos
                 for s in ([OURS_SETTINGS] if a == "ours" else args.settings)]
-    dp_cache: dict = {}
+    cells = [(args.experiment, v, s, args.episodes, algo, settings, tuple(args.cycles),
+              args.score_every) for v in args.vehicles for s in args.seeds
+             for algo, settings in learners]
     frames = []
-    for (vehicle, seed), problem in problems.items():
-        scorer = Scorer(problem, args.cycles, dp_cache)
-        for algo, settings in learners:
-            frame = run_cell(algo, settings, problem, scorer, args.score_every)
-            frames.append(frame)
-            final = frame[frame.episode == frame.episode.max()]
-            shares = " ".join(f"{r.cycle} {r.share_of_dp_pct:.1f}%{'' if r.on_dp_trace else '*'}"
-                              for r in final.itertuples())
-            print(f"{learner_label(algo, settings):16s} {vehicle} s{seed}: "
-                  f"{final.wall_s.iloc[0]:.1f} s, {final.env_steps_per_s.iloc[0]:.0f} steps/s, "
-                  f"{shares} (*: off DP's trace; scoring {frame.attrs['scoring_s']:.0f} s)",
-                  flush=True)
+    if args.jobs == 1:
+        done = map(_run_one_cell, cells)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # Spawned workers: no torch or numba state forked from this process.
+        pool = ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn"))
+        done = pool.map(_run_one_cell, cells)
+    for (_, vehicle, seed, _, algo, settings, _, _), frame in zip(cells, done, strict=True):
+        frames.append(frame)
+        final = frame[frame.episode == frame.episode.max()]
+        shares = " ".join(f"{r.cycle} {r.share_of_dp_pct:.1f}%{'' if r.on_dp_trace else '*'}"
+                          for r in final.itertuples())
+        print(f"{learner_label(algo, settings):16s} {vehicle} s{seed}: "
+              f"{final.wall_s.iloc[0]:.1f} s, {final.env_steps_per_s.iloc[0]:.0f} steps/s, "
+              f"{shares} (*: off DP's trace; scoring {frame.attrs['scoring_s']:.0f} s)",
+              flush=True)
     print(write_outputs(args.out, pd.concat(frames, ignore_index=True), args.experiment))
     return 0
 
