@@ -103,7 +103,8 @@ def check_train_config(cfg: DictConfig) -> None:
     positive("train.tensorboard_every", t.tensorboard_every, integer=True)
     if a.grad_clip is not None:
         positive("agent.grad_clip", a.grad_clip)
-    for key in ("batch_size", "buffer_size", "updates_per_step", "mc_samples"):
+    for key in ("batch_size", "buffer_size", "updates_per_step", "mc_samples",
+                "actor_smoothing_samples"):
         positive(f"agent.{key}", a[key], integer=True)
     for key in ("actor_lr", "critic_lr", "reward_scale"):
         positive(f"agent.{key}", a[key])
@@ -125,6 +126,9 @@ def check_train_config(cfg: DictConfig) -> None:
             and a.actor_search_points != 1):
         raise HevRlError(f"agent.actor_search_points={a.actor_search_points!r}: must be 0 (off) "
                          "or an integer >= 2")
+    if a.actor_smoothing_sigma < 0:
+        raise HevRlError(f"agent.actor_smoothing_sigma={a.actor_smoothing_sigma}: must be >= 0 "
+                         "(0: off)")
     if not 0 <= t.init_soc_spread <= 1:
         raise HevRlError(f"train.init_soc_spread={t.init_soc_spread}: must be in [0, 1]")
     if a.replay.type == "prioritized":
@@ -215,6 +219,8 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     steps_per_episode = len(cyc) - 1
     planned_steps = int(cfg.train.episodes) * steps_per_episode
     learning_starts = int(cfg.agent.learning_starts)
+    # Read once: an OmegaConf lookup in the step loop cost ~4 % of a training's time (cProfile).
+    updates_per_step = int(cfg.agent.updates_per_step)
     batch_size = int(cfg.agent.batch_size)
     session_start = time.perf_counter()
     bar = _progress(cfg, planned_steps, loop.total_steps)
@@ -262,7 +268,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
                 episode_steps = len(env.current_cycle) - 1
                 progress = ((loop.episode - 1) * steps_per_episode
                             + loop.step * steps_per_episode / episode_steps) / planned_steps
-                for _ in range(int(cfg.agent.updates_per_step)):
+                for _ in range(updates_per_step):
                     batch = buffer.sample(batch_size, progress=progress)
                     out = agent.update(batch)
                     buffer.update_priorities(batch.index, out["td_error"])

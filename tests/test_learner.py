@@ -188,6 +188,39 @@ def test_action_prior_pulls_the_actor_where_the_critic_is_flat():
             np.testing.assert_array_equal(after, before)
 
 
+def test_actor_smoothing_carries_the_actor_across_a_jump_in_q():
+    """A critic shaped like this problem's at low demand: engine off (u <= 0) is best (Q = 1),
+    just above 0 an idling engine is worst, and a local maximum at u = 0.5 (the engine carrying
+    the demand, Q = 0.5). The plain gradient keeps an engine-on actor at the local maximum; the
+    smoothed objective E[Q(s, clip(pi(s) + eps))] slopes toward engine off and takes it there."""
+    for sigma, crosses in ((0.0, False), (0.5, True)):
+        torch.manual_seed(5)
+        agent = DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_lr=0.01", "agent.action_prior_weight=0",
+                                          f"agent.actor_smoothing_sigma={sigma}",
+                                          "agent.actor_smoothing_samples=8"))
+        params = list(agent.critic.parameters())
+
+        def q(obs, a, params=params):
+            u = a[:, 0]
+            return (torch.sigmoid(-u / 0.02) + 0.5 * torch.exp(-((u - 0.5) / 0.1) ** 2)
+                    + 0.0 * sum(p.sum() for p in params))
+
+        agent.critic.forward = q
+        batch = make_batch(np.random.default_rng(5), 32)
+        with torch.no_grad():  # every state starts engine-on, near the local maximum
+            agent.actor.layers[-1].weight.mul_(0.1)
+            agent.actor.layers[-1].bias.fill_(0.6)
+        before = agent.act(batch.obs)[:, 0]
+        assert np.all(before > 0.2)
+        for _ in range(150):
+            agent.update(batch)
+        after = agent.act(batch.obs)[:, 0]
+        if crosses:
+            assert np.all(after < 0.0)
+        else:
+            assert np.all(np.abs(after - 0.5) < 0.15)
+
+
 def test_the_full_agent_solves_a_one_state_bandit():
     """r(u) = -4 (u - 0.4)^2, one step per episode: acting with noise, storing in PER, learning
     and updating priorities must bring the greedy action to 0.4."""

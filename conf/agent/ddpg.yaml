@@ -14,6 +14,10 @@ twin_critics: false
 # K > 0: the actor regresses onto the best of K evenly spaced actions in [-1, 1] and its own, as
 # the critic scores them, instead of following the critic's gradient (see hev_rl/agent/ddpg.py).
 actor_search_points: 0
+# > 0: the actor climbs the critic averaged over N(0, sigma^2) noise on its action, with this many
+# draws per state (SAC's reparametrised objective at a fixed spread; see hev_rl/agent/ddpg.py).
+actor_smoothing_sigma: 0.0
+actor_smoothing_samples: 4
 mc_samples: 20            # stochastic critic passes for the Q mean and spread at evaluation
 gamma: 0.95               # short horizon: in this problem a bad split costs at once (fuel,
                           # or a speed miss when the battery is empty); measured more stable

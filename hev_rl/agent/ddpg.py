@@ -13,6 +13,13 @@ Options beyond the paper (conf/agent/ddpg.yaml; all off by default):
                        instead of following the critic's gradient. Where Q has several
                        maxima (engine off, or engine carrying the demand) or flat parts (the
                        deadband), the gradient stays at the nearest one; the search does not.
+  actor_smoothing_sigma  > 0: the actor climbs the critic averaged over Gaussian noise on its
+                       action, E[Q(s, clip(pi(s) + eps))], eps ~ N(0, sigma^2), with
+                       actor_smoothing_samples draws per state: SAC's reparametrised objective
+                       with a fixed spread (SB3's SAC was ahead of us on NEDC and US06 in
+                       scripts/compare_peers.py). Where Q jumps in the action (engine off at
+                       u <= 0, an engine burning idle fuel just above it), the averaged Q slopes
+                       across the jump, so the gradient can carry the actor over it.
 """
 
 from __future__ import annotations
@@ -45,6 +52,8 @@ class DDPG:
         self.action_prior = float(cfg.action_prior)
         self.target_dropout = bool(cfg.target_dropout)
         self.search_points = int(cfg.actor_search_points)
+        self.smoothing_sigma = float(cfg.actor_smoothing_sigma)
+        self.smoothing_samples = int(cfg.actor_smoothing_samples)
         self.actor = Actor(obs_dim, act_dim, list(cfg.actor_hidden))
 
         def critic() -> Critic:
@@ -93,12 +102,17 @@ class DDPG:
         not_done = 1.0 - torch.as_tensor(batch.terminated)
         weight = torch.as_tensor(batch.weight)
 
-        with torch.inference_mode():
-            next_u = self.actor_target(next_obs)
-            next_q = self.critic_targets[0](next_obs, next_u)
-            for target in self.critic_targets[1:]:
-                next_q = torch.minimum(next_q, target(next_obs, next_u))
-            target_q = reward + self.gamma * not_done * next_q
+        if self.gamma == 0.0:
+            # A one-step critic (experiment=cs) bootstraps nothing: skipping the target networks'
+            # passes gives the same target, reward + 0 x (a finite Q), to the bit.
+            target_q = reward
+        else:
+            with torch.inference_mode():
+                next_u = self.actor_target(next_obs)
+                next_q = self.critic_targets[0](next_obs, next_u)
+                for target in self.critic_targets[1:]:
+                    next_q = torch.minimum(next_q, target(next_obs, next_u))
+                target_q = reward + self.gamma * not_done * next_q
         td_error = None
         critic_loss = 0.0
         for critic in self.critics:
@@ -115,6 +129,13 @@ class DDPG:
         policy_u = self.actor(obs)
         if self.search_points:
             actor_loss = (policy_u - self._searched_action(obs, policy_u.detach())).pow(2).mean()
+        elif self.smoothing_sigma > 0:
+            k = self.smoothing_samples
+            # Draws from torch's generator, seeded from the config and saved in checkpoints.
+            noisy_u = (policy_u.unsqueeze(0) + self.smoothing_sigma * torch.randn(
+                (k, *policy_u.shape))).clamp(-1.0, 1.0)
+            actor_loss = -self.critic(obs.repeat(k, 1), noisy_u.reshape(-1, policy_u.shape[1])
+                                      ).mean()
         else:
             actor_loss = -self.critic(obs, policy_u).mean()
         if self.action_prior_weight:
