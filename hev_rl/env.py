@@ -25,7 +25,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from hev_rl.errors import HevRlError
-from hev_rl.reward import make_reward, reward_type
+from hev_rl.reward import make_reward, reward_type, trip_soc_reference
 from hev_rl.sim import physics as P
 from hev_rl.sim.cycle import Cycle
 from hev_rl.sim.run import check_init_soc, cs_start_soc, default_init_soc, shield_mode
@@ -33,7 +33,7 @@ from hev_rl.sim.vehicle import Vehicle
 
 ENV_ID = "hev_rl/PowerSplit-v0"
 ACTION_MAPS = ("linear", "deadband", "engine_kw")
-SOC_OBSERVATIONS = ("window", "band")
+SOC_OBSERVATIONS = ("window", "band", "trip")
 
 # Bounds of the paper's four features (SOC, cycle speed, cycle acceleration, achieved speed),
 # of the optional engine and motor outputs, of each previewed cycle speed, of the cycle power
@@ -43,6 +43,7 @@ _POWERTRAIN_BOUNDS = ([0.0, -2.0], [2.0, 2.0])
 _PREVIEW_BOUNDS = (0.0, 5.0)
 _DEMAND_BOUNDS = (-5.0, 5.0)
 _SHIELD_BOUNDS = (0.0, 1.0)
+_TRIP_BOUNDS = (0.0, 1.0)
 
 CycleSampler = Callable[[np.random.Generator], Cycle]
 
@@ -57,10 +58,11 @@ class ObservationSpec:
     soc_band_halfwidth: float = 0.05
     demand: bool = False       # the cycle power of the step about to be taken
     shield: bool = False       # the shield's hold: share of min_fc_time_on still to run
+    trip: bool = False         # the share of the trip's distance still ahead
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> ObservationSpec:
-        for key in ("observe_powertrain", "observe_demand", "observe_shield"):
+        for key in ("observe_powertrain", "observe_demand", "observe_shield", "observe_trip"):
             if not isinstance(cfg[key], bool):
                 raise HevRlError(f"env.{key}={cfg[key]!r}: allowed true, false")
         preview = cfg["preview_s"]
@@ -73,22 +75,23 @@ class ObservationSpec:
         if isinstance(halfwidth, bool) or not isinstance(halfwidth, (int, float)) or not 0 < halfwidth <= 1:
             raise HevRlError(f"env.soc_band_halfwidth={halfwidth!r}: must be a number in (0, 1]")
         return cls(cfg["observe_powertrain"], preview, cfg["soc_observation"], float(halfwidth),
-                   cfg["observe_demand"], cfg["observe_shield"])
+                   cfg["observe_demand"], cfg["observe_shield"], cfg["observe_trip"])
 
     @property
     def dim(self) -> int:
-        return 4 + 2 * self.powertrain + self.preview_s + self.demand + self.shield
+        return 4 + 2 * self.powertrain + self.preview_s + self.demand + self.shield + self.trip
 
     def space(self) -> spaces.Box:
         low, high = list(_PAPER_BOUNDS[0]), list(_PAPER_BOUNDS[1])
-        if self.soc == "band":  # a SOC anywhere in a window of width <= 1
+        if self.soc in ("band", "trip"):  # a SOC anywhere in a window of width <= 1
             low[0], high[0] = -1.0 / self.soc_band_halfwidth, 1.0 / self.soc_band_halfwidth
         if self.powertrain:
             low += _POWERTRAIN_BOUNDS[0]
             high += _POWERTRAIN_BOUNDS[1]
         low += [_PREVIEW_BOUNDS[0]] * self.preview_s
         high += [_PREVIEW_BOUNDS[1]] * self.preview_s
-        for wanted, (lo, hi) in ((self.demand, _DEMAND_BOUNDS), (self.shield, _SHIELD_BOUNDS)):
+        for wanted, (lo, hi) in ((self.demand, _DEMAND_BOUNDS), (self.shield, _SHIELD_BOUNDS),
+                                 (self.trip, _TRIP_BOUNDS)):
             if wanted:
                 low.append(lo)
                 high.append(hi)
@@ -119,6 +122,15 @@ def _defaults(group: str, given: Mapping[str, Any] | None) -> dict[str, Any]:
             raise HevRlError(f"unknown {group} key(s) {sorted(unknown)}; allowed: {sorted(base)}")
         base.update(given)
     return base
+
+
+def share_driven(cyc: Cycle) -> np.ndarray:
+    """The share of the trip's distance driven at each sample (0 at the first, 1 at the last),
+    from `Cycle.cumulative_distance_m`; all 0 on a trace that does not move."""
+    distance_m = cyc.cumulative_distance_m
+    if not distance_m[-1] > 0:
+        return np.zeros(len(cyc))
+    return distance_m / distance_m[-1]
 
 
 def engine_share(u: np.ndarray, a_max: float, action_map: str) -> np.ndarray:
@@ -169,6 +181,9 @@ class _Runs:
                 raise HevRlError(f"env.{key}={self.cfg[key]}: must be > 0")
         self.mode = shield_mode(self.cfg["shield"])
         self.obs = ObservationSpec.from_config(self.cfg)
+        if self.obs.soc == "trip" and not self.reward.trip:
+            raise HevRlError("env.soc_observation=trip is the SOC around the trip reference: it "
+                             "needs reward.soc_ref=trip")
         self.cycle_sampler = cycle_sampler
         self.n_runs = n_runs
         self.init_soc = self._init_soc(cycle)
@@ -177,11 +192,17 @@ class _Runs:
         if self.obs.soc == "band":
             self.soc_center = cs_start_soc(veh, float(self.cfg["cs_soc_margin"]))
             self.soc_scale = self.obs.soc_band_halfwidth
+        elif self.obs.soc == "trip":  # the centre moves with the trip (`trip_reference`)
+            self.soc_center, self.soc_scale = 0.0, self.obs.soc_band_halfwidth
         else:
             self.soc_center, self.soc_scale = veh.min_soc, self.soc_span
         self.cycles: list[Cycle] = [cycle] * n_runs
         self.cycle_demand_kw = self._demand(cycle)
         self.demand_kw: list[np.ndarray] = [self.cycle_demand_kw] * n_runs
+        # Share of the trip driven per sample: for the trip observation and reference only.
+        self.uses_trip = self.obs.trip or self.reward.trip
+        self.cycle_share_driven = share_driven(cycle) if self.uses_trip else np.zeros(0)
+        self.share_driven: list[np.ndarray] = [self.cycle_share_driven] * n_runs
         self.index = np.zeros(n_runs, dtype=np.int64)
         self.traces: list[np.ndarray] = [np.empty((len(cycle), P.N_SIGNALS))] * n_runs
 
@@ -193,6 +214,17 @@ class _Runs:
         P.cycle_demand_kw(self.veh.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
                           cyc.cos_slope, demand)
         return demand
+
+    def _share_driven(self, cyc: Cycle) -> np.ndarray:
+        if not self.uses_trip:
+            return np.zeros(0)
+        return self.cycle_share_driven if cyc is self.cycle else share_driven(cyc)
+
+    def trip_reference(self, b: int, i: int) -> float:
+        """The reward's trip SOC reference of run b at sample i: from the run's start SOC down
+        to the trip's end SOC, linear in distance (`hev_rl.reward.trip_soc_reference`)."""
+        return float(trip_soc_reference(self.traces[b][0, P.SOC], self.reward.trip_end_soc,
+                                        self.share_driven[b][i]))
 
     def _init_soc(self, cycle: Cycle) -> float:
         value = self.cfg["init_soc"]
@@ -208,6 +240,7 @@ class _Runs:
         cyc = self.cycle_sampler(rng) if self.cycle_sampler else self.cycle
         soc = self.init_soc if init_soc is None else check_init_soc(self.veh, init_soc)
         self.demand_kw[b] = self.cycle_demand_kw if cyc is self.cycle else self._demand(cyc)
+        self.share_driven[b] = self._share_driven(cyc)
         self.cycles[b] = cyc
         self.traces[b] = np.empty((len(cyc), P.N_SIGNALS))
         P.initial_row(self.veh.kernel, soc, cyc.speed_mps[0], self.traces[b][0])
@@ -218,8 +251,9 @@ class _Runs:
         row = self.traces[b][i]
         nxt = min(i + 1, len(cyc) - 1)
         accel = cyc.accel_mps2[nxt] if nxt > i else 0.0
+        center = self.trip_reference(b, i) if self.obs.soc == "trip" else self.soc_center
         features = [
-            (row[P.SOC] - self.soc_center) / self.soc_scale,
+            (row[P.SOC] - center) / self.soc_scale,
             cyc.speed_mps[nxt] / self.cfg["speed_scale_mps"],
             accel / self.cfg["accel_scale_mps2"],
             row[P.MPS_ACH] / self.cfg["speed_scale_mps"],
@@ -246,6 +280,10 @@ class _Runs:
             held = row[P.FC_FORCED_ON] > 0.5
             left_s = max(self.veh.kernel.min_fc_time_on - row[P.FC_TIME_ON_S], 0.0) if held else 0.0
             features.append(left_s / max(self.veh.kernel.min_fc_time_on, 1e-9))
+        if self.obs.trip:
+            # How much trip is left decides how much battery may be spent now: on a trip longer
+            # than the electric range, the optimum spreads the charge over the whole trip.
+            features.append(1.0 - self.share_driven[b][i])
         return np.array(features, dtype=np.float32)
 
     def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -271,7 +309,10 @@ class _Runs:
             self.index[b] += 1
             self.traces[b][self.index[b]] = rows[b]
             truncated[b] = self.index[b] == len(self.cycles[b]) - 1
-        return self.reward(prev, rows, mps, dt), truncated, share
+        soc_ref = None
+        if self.reward.trip:  # the reference at each step's start, as the feedback reads it
+            soc_ref = np.array([self.trip_reference(b, int(self.index[b]) - 1) for b in range(n)])
+        return self.reward(prev, rows, mps, dt, soc_ref), truncated, share
 
     def state(self, b: int) -> dict[str, Any]:
         """What a checkpoint needs to continue run b mid-episode."""
@@ -284,6 +325,7 @@ class _Runs:
         c = state["cycle"]
         self.cycles[b] = Cycle(c["name"], c["time_s"], c["speed_mps"], c["grade"])
         self.demand_kw[b] = self._demand(self.cycles[b])
+        self.share_driven[b] = self._share_driven(self.cycles[b])
         self.traces[b] = np.array(state["traces"])
         self.index[b] = int(state["index"])
 

@@ -8,12 +8,19 @@ paper (conf/reward/paper.yaml, Wu et al. eq. 3):
 equivalent_fuel (conf/reward/equivalent_fuel.yaml): the cost ECMS minimises, with its SOC feedback,
     r = -a1 (fc_kw_in + s ess_kw_out) dt - a2 [miss > speed_tol_mps] - a2_per_mps miss
     s = s0 + soc_feedback (soc_ref - soc_prev) / (max_soc - min_soc)
+    s0 = equivalence_factor x equivalence_factor_scale
   s prices a kW of battery output in kW of fuel: it is Pontryagin's costate of the charge (the
   fuel that a kWh taken now costs later), so with it the value of the battery's charge is in
   the step's own reward, and the feedback on the SOC at the step's start (adaptive ECMS) keeps
   the charge sustained. s0 = "auto" is 1 / fc_peak_eff: a battery kWh replaced by the engine at
   its best efficiency. It is a property of the vehicle, not of a cycle (ECMS's bisection fits s
   to each cycle; the reward cannot). Results are reported in FASTSim's metrics all the same.
+
+  soc_ref "trip" (a plug-in hybrid on a trip longer than its electric range): the reference falls
+  linearly with the distance driven, from the episode's start SOC to min_soc +
+  trip_end_soc_margin at the trip's end (`trip_soc_reference`), the line ECMS follows on a
+  depleting trip (hev_rl/optimal/ecms.py); with it the battery is spread over the whole trip
+  instead of being emptied first. The caller passes the reference of each step's start.
 """
 
 from __future__ import annotations
@@ -34,8 +41,18 @@ REWARD_TYPES = ("paper", "equivalent_fuel")
 REWARD_KEYS = {
     "paper": ("a1", "a2", "a3", "soc_ref", "beta", "speed_tol_mps", "a2_per_mps"),
     "equivalent_fuel": ("a1", "equivalence_factor", "soc_feedback", "soc_ref", "a2",
-                        "speed_tol_mps", "a2_per_mps"),
+                        "speed_tol_mps", "a2_per_mps", "trip_end_soc_margin",
+                        "equivalence_factor_scale"),
 }
+# soc_ref values resolved per vehicle (a number is taken as it is).
+SOC_REFS = ("cs", "trip")
+
+
+def trip_soc_reference(start_soc: float | np.ndarray, end_soc: float,
+                       share_driven: np.ndarray) -> np.ndarray:
+    """SOC reference of soc_ref "trip": linear in the share of the trip's distance driven
+    (0 at the start, 1 at the end), from `start_soc` to `end_soc`."""
+    return start_soc + (end_soc - start_soc) * np.asarray(share_driven, dtype=np.float64)
 
 
 def reward_type(reward_cfg: Mapping[str, Any]) -> str:
@@ -64,10 +81,15 @@ class Reward:
     kind: str
     coeffs: Mapping[str, float]
     soc_window: float
+    # soc_ref "trip": the reference moves with the trip (the caller passes it each step), ending
+    # at trip_end_soc; coeffs["soc_ref"] is then unused.
+    trip: bool = False
+    trip_end_soc: float = float("nan")
 
     def __call__(self, prev: np.ndarray, rows: np.ndarray, cycle_mps: np.ndarray,
-                 dt_s: np.ndarray) -> np.ndarray:
-        """Rewards of the steps from rows `prev` to rows `rows` (B, N_SIGNALS)."""
+                 dt_s: np.ndarray, soc_ref: np.ndarray | None = None) -> np.ndarray:
+        """Rewards of the steps from rows `prev` to rows `rows` (B, N_SIGNALS); `soc_ref` (B,)
+        is the trip reference at each step's start (soc_ref "trip" only)."""
         c = self.coeffs
         miss_mps = np.abs(cycle_mps - rows[:, P.MPS_ACH])
         penalty = c["a2"] * (miss_mps > c["speed_tol_mps"]) + c["a2_per_mps"] * miss_mps
@@ -75,29 +97,57 @@ class Reward:
             drawn_kw = rows[:, P.FC_KW_IN] + rows[:, P.ESS_KW_OUT]
             low_soc = (c["soc_ref"] - rows[:, P.SOC]) > c["beta"]
             return -c["a1"] * drawn_kw * dt_s - c["a3"] * low_soc - penalty
-        s = self.equivalence(prev[:, P.SOC])
+        s = self.equivalence(prev[:, P.SOC], soc_ref)
         equivalent_kw = rows[:, P.FC_KW_IN] + s * rows[:, P.ESS_KW_OUT]
         return -c["a1"] * equivalent_kw * dt_s - penalty
 
-    def equivalence(self, soc: np.ndarray) -> np.ndarray:
-        """The equivalent-fuel reward's s at a SOC (kW fuel per kW battery output)."""
+    def equivalence(self, soc: np.ndarray, soc_ref: np.ndarray | None = None) -> np.ndarray:
+        """The equivalent-fuel reward's s at a SOC (kW fuel per kW battery output); `soc_ref`
+        is the trip reference there (soc_ref "trip", which needs it)."""
         c = self.coeffs
-        return c["equivalence_factor"] + c["soc_feedback"] * (c["soc_ref"] - soc) / self.soc_window
+        if self.trip:
+            if soc_ref is None:
+                raise HevRlError("reward.soc_ref=trip needs the trip's SOC reference of each step")
+            ref = np.asarray(soc_ref, dtype=np.float64)
+        else:
+            ref = c["soc_ref"]
+        return c["equivalence_factor"] + c["soc_feedback"] * (ref - soc) / self.soc_window
 
 
 def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: float) -> Reward:
     """The reward of `reward_cfg` (a complete reward group) for `veh`, checked.
 
     soc_ref "cs" is the charge-sustaining start (`cs_start_soc`: min_soc + env.cs_soc_margin);
+    "trip" (equivalent_fuel only) the line in distance to min_soc + trip_end_soc_margin;
     equivalence_factor "auto" is 1 / fc_peak_eff.
     """
     kind = reward_type(reward_cfg)
     coeffs: dict[str, float] = {}
+    trip = reward_cfg.get("soc_ref") == "trip"
+    if trip and kind != "equivalent_fuel":
+        raise HevRlError(f"reward.soc_ref=trip: allowed with reward.type=equivalent_fuel only, "
+                         f"not {kind}")
     for key in REWARD_KEYS[kind]:
         value = reward_cfg[key]
         if key == "soc_ref" and value == "cs":
             value = cs_start_soc(veh, float(cs_soc_margin))
+        elif key == "soc_ref" and value == "trip":
+            value = float("nan")  # the reference comes with each step
+            coeffs[key] = value
+            continue
+        elif key == "soc_ref" and isinstance(value, str):
+            raise HevRlError(f"reward.soc_ref={value!r}: allowed {', '.join(SOC_REFS)} or a "
+                             "number (SOC)")
         elif key == "equivalence_factor" and value == "auto":
             value = 1.0 / veh.fc_peak_eff
         coeffs[key] = _number(key, value)
-    return Reward(kind, coeffs, max(veh.max_soc - veh.min_soc, 1e-9))
+    if kind == "equivalent_fuel":  # s0 = equivalence_factor x equivalence_factor_scale
+        coeffs["equivalence_factor"] *= coeffs.pop("equivalence_factor_scale")
+    end_soc = float("nan")
+    if trip:
+        end_soc = veh.min_soc + coeffs["trip_end_soc_margin"]
+        if not end_soc < veh.max_soc:
+            raise HevRlError(f"reward.trip_end_soc_margin={coeffs['trip_end_soc_margin']}: the "
+                             f"trip's end SOC min_soc + margin must lie below max_soc "
+                             f"{veh.max_soc}")
+    return Reward(kind, coeffs, max(veh.max_soc - veh.min_soc, 1e-9), trip, end_soc)

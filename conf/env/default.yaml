@@ -27,7 +27,9 @@ observe_powertrain: false
 preview_s: 0
 # SOC feature: "window" maps the vehicle's SOC window to [0, 1] (the paper); "band" gives
 # (soc - target) / soc_band_halfwidth around the charge-sustaining target min_soc + cs_soc_margin,
-# where a sustaining run spends its time (over the window it would move in 0-0.08).
+# where a sustaining run spends its time (over the window it would move in 0-0.08); "trip" gives
+# (soc - reference) / soc_band_halfwidth around the trip reference of reward.soc_ref=trip (which
+# it needs): the deviation the equivalent-fuel reward's feedback prices.
 soc_observation: window
 soc_band_halfwidth: 0.05
 # Add the cycle power of the step about to be taken (kW / (fc_max_kw + mc_max_kw)), computed
@@ -35,6 +37,11 @@ soc_band_halfwidth: 0.05
 observe_demand: false
 # Add the shield's hold: the share of min_fc_time_on that a shield-started engine must still run.
 observe_shield: false
+# Add the share of the trip's distance still ahead (1 at the start, 0 at the end), computed from
+# the cycle trace as a navigation system gives it (Cycle.cumulative_distance_m): on a trip
+# longer than the electric range, how much battery may be spent now depends on how much trip is
+# left. Off by default (the paper's state); conf/experiment/trip.yaml turns it on.
+observe_trip: false
 # Drivability shield, applied to the agent's split before the step (hev_rl/sim/physics.py):
 #   none  the paper's action as it is: a split that gives the engine too little falls behind
 #   fill  the engine gives at least what the motor cannot (where FASTSim's control starts it)

@@ -1,6 +1,6 @@
 # Equivalent-fuel reward (hev_rl/reward.py), the cost ECMS minimises, with its SOC feedback:
 #   r = -a1 * (fc_kw_in + s * ess_kw_out) * dt - a2 * [miss > speed_tol_mps] - a2_per_mps * miss
-#   s = equivalence_factor + soc_feedback * (soc_ref - soc) / (max_soc - min_soc)
+#   s = equivalence_factor * equivalence_factor_scale + soc_feedback * (soc_ref - soc) / (max_soc - min_soc)
 # s prices battery output in fuel (Pontryagin's costate of the charge), so a kWh taken from the
 # battery now costs the fuel that must replace it; the feedback keeps the charge sustained.
 # This reward prices energy differently from FASTSim's total_kwh: results are still reported in
@@ -10,12 +10,25 @@ a1: 1.0
 # kW of fuel per kW of battery output; auto = 1 / fc_peak_eff (the battery kWh replaced by the
 # engine at its best efficiency): a property of the vehicle, not fitted to any cycle.
 equivalence_factor: auto
+# s0 = equivalence_factor x this: a share of auto that holds for every vehicle (experiment=trip:
+# on a depleting trip a battery kWh is worth less than the fuel that restores it at peak
+# efficiency, scripts/trip_reward_ceiling.py).
+equivalence_factor_scale: 1.0
 # Change of s per SOC window of deviation from soc_ref. ECMS with s = auto and this feedback,
 # run greedily, reaches 97-100 % of the DP optimum on the five vehicles and five cycles with the
 # final SOC within 0.02 of the start (5 gave up to 0.037, 50 lost up to 3 % more fuel).
 soc_feedback: 20.0
-# The SOC to sustain: cs = min_soc + env.cs_soc_margin (the charge-sustaining start), or a number.
+# The SOC to sustain: cs = min_soc + env.cs_soc_margin (the charge-sustaining start), or a number;
+# or "trip" (a plug-in hybrid on a trip longer than its electric range, conf/experiment/trip.yaml):
+# a reference falling linearly with the distance driven, from the episode's start SOC to
+# min_soc + trip_end_soc_margin at the trip's end (the line ECMS follows on a depleting trip), so
+# that the battery is spread over the trip rather than emptied first and then sustained. The
+# trip's length comes from the cycle trace, as a navigation system would give it.
 soc_ref: cs
+# soc_ref trip: where the reference ends, above min_soc. DP from full on a trip ends 0.01-0.02
+# above min_soc (Prius 4 x WLTP-C3: 0.266, min_soc 0.25); 0.01 leaves the feedback room to hold
+# the SOC off min_soc, where the rule's own charge sustaining would take over.
+trip_end_soc_margin: 0.01
 # Falling behind the trace: per step missed, and per m/s of miss.
 a2: 0.0
 speed_tol_mps: 0.01

@@ -1,0 +1,142 @@
+"""The trip experiment's parts (experiment=trip): the trip observation (share of the distance left
+and the SOC around the trip reference) and the equivalent-fuel reward with soc_ref "trip", each
+checked against a hand computation from the trace's own time and speed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from hev_rl.config import compose
+from hev_rl.env import PowerSplitEnv
+from hev_rl.errors import HevRlError
+from hev_rl.reward import make_reward, trip_soc_reference
+from hev_rl.sim import physics as P
+from hev_rl.simulate import resolve_cycle, resolve_vehicle
+
+TRIP = "udds+hwfet"
+
+
+def _trip_cfg(*overrides: str):
+    return compose("train", ["experiment=trip", *overrides])
+
+
+def _env(cfg, cycle=TRIP) -> PowerSplitEnv:
+    return PowerSplitEnv(cfg.vehicle.name, cycle, OmegaConf.to_container(cfg.env, resolve=True),
+                         OmegaConf.to_container(cfg.reward, resolve=True))
+
+
+def _distance_m(cycle: str) -> np.ndarray:
+    """Distance driven up to each sample, from the trace's time and speed alone (not from
+    Cycle.cumulative_distance_m): each step at its end speed, as FASTSim counts distance."""
+    cyc = resolve_cycle(cycle)
+    return np.concatenate([[0.0], np.cumsum(cyc.speed_mps[1:] * np.diff(cyc.time_s))])
+
+
+def _drive_to(env: PowerSplitEnv, index: int) -> np.ndarray:
+    """Observation at sample `index` after driving there with the engine at 30 % of its power."""
+    obs = None
+    while env.runs.index[0] < index:
+        obs, _, _, truncated, _ = env.step(np.array([0.3]))
+    return obs
+
+
+def test_the_preset_starts_full_on_four_wltps_and_observes_the_trip():
+    cfg = _trip_cfg()
+    assert cfg.experiment_name == "trip" and cfg.cycle.repeat == 4
+    assert (cfg.reward.type, cfg.reward.soc_ref) == ("equivalent_fuel", "trip")
+    assert (cfg.env.soc_observation, cfg.env.observe_trip) == ("trip", True)
+    assert compose("train", []).env.observe_trip is False  # off by default (the paper's state)
+    env = _env(cfg, "wltp_c3*4")
+    assert env.runs.init_soc == env.vehicle.max_soc
+    # The paper's 4, engine and motor output, demand, the shield's hold, the trip left.
+    assert env.observation_space.shape == (9,)
+
+
+@pytest.mark.parametrize("where", ["start", "midway", "end"])
+def test_the_trip_observation_is_the_share_of_the_distance_left(where):
+    env = _env(_trip_cfg())
+    distance_m = _distance_m(TRIP)
+    n = len(distance_m)
+    # Midway: the sample where half the trip's distance is driven (on HWFET, the second part).
+    index = {"start": 0, "midway": int(np.searchsorted(distance_m, distance_m[-1] / 2)),
+             "end": n - 1}[where]
+    obs, _ = env.reset(seed=0)
+    if index:
+        obs = _drive_to(env, index)
+    expected = 1.0 - distance_m[index] / distance_m[-1]
+    assert obs[-1] == pytest.approx(expected, abs=1e-6)
+    assert {"start": 1.0, "midway": 0.5, "end": 0.0}[where] == pytest.approx(expected, abs=2e-3)
+    np.testing.assert_allclose(env.current_cycle.cumulative_distance_m, distance_m, rtol=1e-12)
+
+
+def test_the_trip_soc_observation_is_the_soc_around_the_falling_reference():
+    cfg = _trip_cfg()
+    env = _env(cfg)
+    veh = env.vehicle
+    distance_m = _distance_m(TRIP)
+    end_soc = veh.min_soc + cfg.reward.trip_end_soc_margin
+    obs, _ = env.reset(seed=0, options={"init_soc": 0.8})
+    assert obs[0] == pytest.approx(0.0, abs=1e-6)   # at the start the reference is the start
+    index = len(distance_m) // 3
+    obs = _drive_to(env, index)
+    soc = env.traces[-1, P.SOC]
+    reference = 0.8 + (end_soc - 0.8) * distance_m[index] / distance_m[-1]
+    assert obs[0] == pytest.approx((soc - reference) / cfg.env.soc_band_halfwidth, abs=1e-4)
+
+
+def test_the_trip_reward_by_hand():
+    """Each step's reward is -(fuel + s x battery) dt with s from the SOC and the trip reference
+    at the step's start."""
+    cfg = _trip_cfg()
+    env = _env(cfg)
+    veh = env.vehicle
+    distance_m = _distance_m(TRIP)
+    c = cfg.reward
+    s0 = c.equivalence_factor_scale / veh.fc_peak_eff
+    end_soc = veh.min_soc + c.trip_end_soc_margin
+    cyc = env.current_cycle
+    env.reset(seed=0)
+    start = env.traces[0, P.SOC]
+    rewards = []
+    for _ in range(600):
+        _, r, _, _, _ = env.step(np.array([0.4]))
+        rewards.append(r)
+    t = env.traces
+    i = np.arange(1, len(t))
+    reference = start + (end_soc - start) * distance_m[i - 1] / distance_m[-1]
+    s = s0 + c.soc_feedback * (reference - t[i - 1, P.SOC]) / (veh.max_soc - veh.min_soc)
+    dt = np.diff(cyc.time_s[: len(t)])
+    expected = -c.a1 * (t[i, P.FC_KW_IN] + s * t[i, P.ESS_KW_OUT]) * dt
+    np.testing.assert_allclose(rewards, expected, rtol=1e-9, atol=1e-9)
+    assert t[1:, P.FC_KW_IN].max() > 1.0 and np.ptp(s) > 0  # both terms and the feedback at work
+
+
+def test_the_reference_falls_linearly_from_the_start_to_the_end_target():
+    share = np.array([0.0, 0.25, 1.0])
+    np.testing.assert_allclose(trip_soc_reference(0.9, 0.26, share), [0.9, 0.74, 0.26])
+
+
+def test_the_reward_needs_the_reference_it_moves_with():
+    veh = resolve_vehicle("prius")
+    reward = make_reward(veh, OmegaConf.to_container(_trip_cfg().reward, resolve=True), 0.05)
+    rows = np.zeros((1, P.N_SIGNALS))
+    with pytest.raises(HevRlError, match="needs the trip's SOC reference"):
+        reward(rows, rows, np.zeros(1), np.ones(1))
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["reward.soc_ref=trips"], "reward.soc_ref='trips': allowed cs, trip or a number"),
+    (["reward=paper", "reward.soc_ref=trip"], "allowed with reward.type=equivalent_fuel only"),
+    (["reward.soc_ref=cs"], "env.soc_observation=trip is the SOC around the trip reference"),
+    (["env.observe_trip=yes"], "env.observe_trip='yes': allowed true, false"),
+    (["env.soc_observation=route"], "allowed window, band, trip"),
+    (["reward.trip_end_soc_margin=0.7"], "must lie below max_soc"),
+    (["reward.trip_end_soc_margin=-0.1"], "must be a finite number >= 0"),
+    (["reward.equivalence_factor_scale=x"], "is not a number"),
+])
+def test_bad_trip_input_is_a_one_line_error_naming_what_is_allowed(overrides, message):
+    with pytest.raises(HevRlError) as err:
+        _env(_trip_cfg(*overrides))
+    assert message in str(err.value) and "\n" not in str(err.value)
