@@ -3,7 +3,7 @@
     python scripts/bench_trips.py [--vehicles prius,volt,cmax,i3,sonata] [--seeds 0,1,2]
                                   [--trips wltp_c3*4,udds+hwfet+us06+hwfet+udds+nedc]
                                   [--out outputs/bench/trips] [--results scripts/results/bench_trips]
-                                  [--evaluate-only] [override ...]
+                                  [--evaluate-only | --keep-trained] [override ...]
 
 Each (vehicle, seed), seed-major, is trained with `experiment=trip` (plus any Hydra overrides) in
 a process of its own, one at a time with one torch thread (the machine's other core is someone
@@ -167,6 +167,9 @@ def main() -> None:
                         help="path stem of the table (.txt) and cells (.csv) written")
     parser.add_argument("--evaluate-only", action="store_true",
                         help="score the runs already under --out/runs (no training)")
+    parser.add_argument("--keep-trained", action="store_true",
+                        help="train only the runs under --out/runs without a final checkpoint "
+                             "(the others were trained by an earlier call with the same config)")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
     out = Path(args.out)
@@ -201,7 +204,8 @@ def main() -> None:
         # Seed-major, so that a benchmark cut short still has every vehicle's first seed.
         for s in seeds:
             for v in vehicles:
-                job = _earlier if args.evaluate_only else _train
+                done = (out / "runs" / f"{v}_s{s}" / "checkpoints" / "final.pt").is_file()
+                job = _earlier if args.evaluate_only or (args.keep_trained and done) else _train
                 train_rows.append(pool.submit(job, v, s, out, args.overrides).result())
                 cell_rows += pool.submit(_evaluate, train_rows[-1], trips).result()
                 result = judge(pd.DataFrame(cell_rows), chosen)

@@ -128,15 +128,23 @@ def test_the_reward_needs_the_reference_it_moves_with():
 
 @pytest.mark.parametrize(("overrides", "message"), [
     (["reward.soc_ref=trips"], "reward.soc_ref='trips': allowed cs, trip or a number"),
-    (["reward=paper", "reward.soc_ref=trip"], "allowed with reward.type=equivalent_fuel only"),
     (["reward.soc_ref=cs"], "env.soc_observation=trip is the SOC around the trip reference"),
     (["env.observe_trip=yes"], "env.observe_trip='yes': allowed true, false"),
     (["env.soc_observation=route"], "allowed window, band, trip"),
     (["reward.trip_end_soc_margin=0.7"], "must lie below max_soc"),
     (["reward.trip_end_soc_margin=-0.1"], "must be a finite number >= 0"),
-    (["reward.equivalence_factor_scale=x"], "is not a number"),
+    (["reward.equivalence_factor_scale=x"], "must be a number"),
 ])
 def test_bad_trip_input_is_a_one_line_error_naming_what_is_allowed(overrides, message):
     with pytest.raises(HevRlError) as err:
-        _env(_trip_cfg(*overrides))
+        _env(compose("train", ["experiment=trip", *overrides]))
     assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_papers_reward_has_no_trip_reference():
+    with pytest.raises(HevRlError, match="reward.soc_ref='trip': must be a number"):
+        compose("train", ["reward.soc_ref=trip"])   # the config's own type check
+    paper = OmegaConf.to_container(compose("train", []).reward, resolve=True)
+    paper["soc_ref"] = "trip"                      # past it, through the Python API
+    with pytest.raises(HevRlError, match="allowed with reward.type=equivalent_fuel only"):
+        make_reward(resolve_vehicle("prius"), paper, 0.05)

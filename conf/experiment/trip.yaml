@@ -38,15 +38,17 @@ reward:
   # reward), measured by scripts/trip_reward_ceiling.py against DP from full on 4 x WLTP-C3 and
   # on udds+hwfet+us06+hwfet+udds+nedc (scripts/results/trip_reward_ceiling.txt). A lower s0
   # than cs's 1 / fc_peak_eff: on a depleting trip the battery's charge is worth less than
-  # the fuel that would restore it at peak efficiency. s0 = 0.84 / fc_peak_eff (Prius 2.1): with
-  # k 5 the ceiling is within 1.024 x DP's fuel on all ten (vehicle, trip) cells and its end SOC
-  # within 0.0014 of DP's; 0.88 burns fuel on the i3 (DP: all-electric), 0.96-1.0 ends 0.03-0.1
-  # above DP's SOC, 0.80 loses 2.6 % on the Prius.
+  # the fuel that would restore it at peak efficiency. s0 = 0.86 / fc_peak_eff (Prius 2.15) and
+  # k 4: the ceiling is within 1.021 x DP's fuel on all ten (vehicle, trip) cells (Prius 1.021
+  # on 4 x WLTP-C3, 1.013 on the mixed trip) with its end SOC within 0.0014 of DP's. Measured:
+  # 0.88 burns fuel on the i3 and the Volt, whose DP is all-electric on these trips; 0.92-1.0
+  # end 0.01-0.1 above DP's SOC; 0.80 loses 2.3-2.6 % on the Prius.
   equivalence_factor: auto
-  equivalence_factor_scale: 0.84
+  equivalence_factor_scale: 0.86
   # Weaker than cs's 20: the line in distance is only a guide to where DP's SOC goes (k 10-20
-  # hold the SOC nearer the line and lose 3-5 % of fuel on the Prius).
-  soc_feedback: 5.0
+  # hold the SOC nearer the line and lose 3-5 % of fuel on the Prius; k 2-3 let the SOC end
+  # 0.02 above DP's on the mixed trip at s0 0.88).
+  soc_feedback: 4.0
 
 agent:
   # As experiment=cs: the equivalent-fuel reward prices the battery's charge at each step, so a
@@ -60,7 +62,9 @@ agent:
     epsilon: 0.1
 
 train:
-  episodes: 8
+  # 8 episodes took 206 s of CPU on the Prius (35 s of it evaluation after each episode); its
+  # evaluated fuel still moved by 0.5 % from episode to episode at the end (14.05-14.20 kWh).
+  episodes: 10
   # Random trips of 3 to 5 WLTP-C3s (70-116 km), so that the policy meets trips of other
   # lengths than the one evaluated; none of udds, hwfet, us06, nedc (the mixed test trip).
   cycle_augment:
