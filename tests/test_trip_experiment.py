@@ -148,3 +148,42 @@ def test_the_papers_reward_has_no_trip_reference():
     paper["soc_ref"] = "trip"                      # past it, through the Python API
     with pytest.raises(HevRlError, match="allowed with reward.type=equivalent_fuel only"):
         make_reward(resolve_vehicle("prius"), paper, 0.05)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["env.observe_trip=maybe"], "env.observe_trip='maybe'"),
+    (["reward.soc_ref=route"], "reward.soc_ref='route': allowed cs, trip or a number"),
+    (["reward.soc_ref=cs"], "needs reward.soc_ref=trip"),
+])
+def test_bad_trip_input_at_the_command_line_is_one_line_exit_2_and_writes_nothing(
+        args, message, tmp_path):
+    from typer.testing import CliRunner
+
+    from hev_rl.cli import app
+
+    run_dir = tmp_path / "run"
+    out = CliRunner().invoke(app, ["train", "experiment=trip", *args, f"run_dir={run_dir}"])
+    assert out.exit_code == 2
+    lines = out.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], out.output
+    assert not run_dir.exists()
+
+
+@pytest.mark.slow
+def test_a_short_trip_training_is_scored_from_full_against_dp(cycle_head, tmp_path):
+    """Two episodes on a trip of three 200-s UDDS heads: the run starts full, and transfer
+    --optimal scores it beside the rule, DP and ECMS from that same start."""
+    from hev_rl.train import train
+    from hev_rl.transfer import open_run, transfer
+
+    head = cycle_head(tmp_path, "udds", 201)
+    cfg = _trip_cfg(f"cycle={head}", "cycle.repeat=3", f"train.cycle_augment.trip_parts=[{head}]",
+                    "train.cycle_augment.trip_parts_min=2", "train.cycle_augment.trip_parts_max=3",
+                    "train.episodes=2", "agent.learning_starts=200", f"run_dir={tmp_path / 'run'}",
+                    "train.progress=false")
+    run_dir = train(cfg)
+    run = open_run(run_dir)
+    assert run.init_soc(run.cycle) == run.vehicle.max_soc
+    frame, _ = transfer(run_dir, [], optimal=True)
+    assert {"rule", "rl_final", "dp", "ecms"} <= set(frame.strategy)
+    np.testing.assert_allclose(frame.init_soc, run.vehicle.max_soc, atol=1e-12)
