@@ -111,7 +111,8 @@ class Reward:
             ref = np.asarray(soc_ref, dtype=np.float64)
         else:
             ref = c["soc_ref"]
-        return c["equivalence_factor"] + c["soc_feedback"] * (ref - soc) / self.soc_window
+        s0 = c["equivalence_factor"] * c["equivalence_factor_scale"]
+        return s0 + c["soc_feedback"] * (ref - soc) / self.soc_window
 
 
 def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: float) -> Reward:
@@ -141,8 +142,6 @@ def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: floa
         elif key == "equivalence_factor" and value == "auto":
             value = 1.0 / veh.fc_peak_eff
         coeffs[key] = _number(key, value)
-    if kind == "equivalent_fuel":  # s0 = equivalence_factor x equivalence_factor_scale
-        coeffs["equivalence_factor"] *= coeffs.pop("equivalence_factor_scale")
     end_soc = float("nan")
     if trip:
         end_soc = veh.min_soc + coeffs["trip_end_soc_margin"]
