@@ -187,3 +187,8 @@ def test_a_short_trip_training_is_scored_from_full_against_dp(cycle_head, tmp_pa
     frame, _ = transfer(run_dir, [], optimal=True)
     assert {"rule", "rl_final", "dp", "ecms"} <= set(frame.strategy)
     np.testing.assert_allclose(frame.init_soc, run.vehicle.max_soc, atol=1e-12)
+
+
+def test_a_fitted_equivalence_factor_has_no_trip_to_fit_on():
+    with pytest.raises(HevRlError, match="equivalence_factor=fit holds the SOC at a fixed soc_ref"):
+        _env(_trip_cfg("reward.equivalence_factor=fit"))

@@ -7,16 +7,22 @@
 # FASTSim's metrics (fuel, battery output, SOC-corrected fuel).
 type: equivalent_fuel
 a1: 1.0
-# kW of fuel per kW of battery output; auto = 1 / fc_peak_eff (the battery kWh replaced by the
-# engine at its best efficiency): a property of the vehicle, not fitted to any cycle.
-equivalence_factor: auto
+# s0, kW of fuel per kW of battery output: a number; auto = 1 / fc_peak_eff (the battery kWh
+# replaced by the engine at its best efficiency, a property of the vehicle); or fit = the mean
+# price of charge on the training cycle (the s0 at which the reward's own greedy policy keeps
+# the SOC at soc_ref on average there; fitted once when training starts, in ~0.3 s, and saved
+# in the run's config.yaml as a number). Greedy, on the five vehicles x five cycles from the CS
+# start with k = 20: auto's worst cell 97.1 % of DP, |end SOC - start| up to 0.020, most cells
+# ending 0.01 high (s0 = 2.50 prices charge above the 2.33-2.41 fitted for four of the five);
+# fit's worst 97.9 %, up to 0.018 (scripts/results/equivalence_factor.txt).
+equivalence_factor: fit
 # s0 = equivalence_factor x this: a share of auto that holds for every vehicle (experiment=trip:
 # on a depleting trip a battery kWh is worth less than the fuel that restores it at peak
 # efficiency, scripts/trip_reward_ceiling.py).
 equivalence_factor_scale: 1.0
-# Change of s per SOC window of deviation from soc_ref. ECMS with s = auto and this feedback,
-# run greedily, reaches 97-100 % of the DP optimum on the five vehicles and five cycles with the
-# final SOC within 0.02 of the start (5 gave up to 0.037, 50 lost up to 3 % more fuel).
+# Change of s per SOC window of deviation from soc_ref. ECMS with this feedback, run greedily,
+# reaches 97-100 % of the DP optimum on the five vehicles and five cycles with the final SOC
+# within 0.02 of the start (5 gave up to 0.037, 50 lost up to 3 % more fuel).
 soc_feedback: 20.0
 # The SOC to sustain: cs = min_soc + env.cs_soc_margin (the charge-sustaining start), or a number;
 # or "trip" (a plug-in hybrid on a trip longer than its electric range, conf/experiment/trip.yaml):
