@@ -1,0 +1,73 @@
+# @package _global_
+# A plug-in hybrid from full on trips longer than its electric range:
+# `hev-rl train experiment=trip vehicle=V seed=S`. From full on one cycle the optimum is
+# all-electric; on a long trip the rule drives electric until the battery is empty and then
+# sustains, while the optimum (DP) spreads the charge over the trip and runs the engine where it
+# is efficient. The agent sees how much trip is left and is rewarded on the equivalent fuel
+# against a SOC line falling with the distance driven. Every value was chosen by measurement:
+# scripts/trip_reward_ceiling.py (the reward's greedy ceiling) and scripts/bench_trips.py, logs
+# in scripts/results/; design notes in docs/trips.md.
+defaults:
+  - override /reward: equivalent_fuel
+
+experiment_name: trip
+
+# The trip evaluated after training (and the one DP is measured on): WLTP-C3 four times in a
+# row, 7200 s, 93.1 km, beyond the Prius Prime's, C-Max Energi's and Sonata's electric range.
+cycle:
+  repeat: 4
+
+env:
+  # FASTSim's start: full (max_soc) for a plug-in hybrid.
+  init_soc: null
+  # The SOC around the reward's trip reference: the deviation its feedback prices (the band
+  # around the charge-sustaining target of experiment=cs would be off-scale for most of a trip).
+  soc_observation: trip
+  # The share of the trip still ahead, as a navigation system gives it.
+  observe_trip: true
+  # As experiment=cs: the step's cycle power, the ramps' state and the shield's hold.
+  observe_demand: true
+  observe_powertrain: true
+  observe_shield: true
+  # The engine's power, not its share of the demand: its efficiency is a function of its power.
+  action_map: engine_kw
+
+reward:
+  soc_ref: trip
+  # s0 and the feedback k set the reward's greedy ceiling (a policy that maximises each step's
+  # reward), measured by scripts/trip_reward_ceiling.py against DP from full on 4 x WLTP-C3 and
+  # on udds+hwfet+us06+hwfet+udds+nedc (scripts/results/trip_reward_ceiling.txt). A lower s0
+  # than cs's 1 / fc_peak_eff: on a depleting trip the battery's charge is worth less than
+  # the fuel that would restore it at peak efficiency. s0 = 0.86 / fc_peak_eff (Prius 2.15) and
+  # k 4: the ceiling is within 1.021 x DP's fuel on all ten (vehicle, trip) cells (Prius 1.021
+  # on 4 x WLTP-C3, 1.013 on the mixed trip) with its end SOC within 0.0014 of DP's. Measured:
+  # 0.88 burns fuel on the i3 and the Volt, whose DP is all-electric on these trips; 0.92-1.0
+  # end 0.01-0.1 above DP's SOC; 0.80 loses 2.3-2.6 % on the Prius.
+  equivalence_factor: auto
+  equivalence_factor_scale: 0.86
+  # Weaker than cs's 20: the line in distance is only a guide to where DP's SOC goes (k 10-20
+  # hold the SOC nearer the line and lose 3-5 % of fuel on the Prius; k 2-3 let the SOC end
+  # 0.02 above DP's on the mixed trip at s0 0.88).
+  soc_feedback: 4.0
+
+agent:
+  # As experiment=cs: the equivalent-fuel reward prices the battery's charge at each step, so a
+  # one-step critic fits it best.
+  gamma: 0.0
+  critic_dropout_input: false
+  action_prior_weight: 0.0
+  # One WLTP-C3 of uniform actions before learning, so the critic sees engine-on everywhere.
+  learning_starts: 1800
+  noise:
+    epsilon: 0.1
+
+train:
+  # 8 episodes took 206 s of CPU on the Prius (35 s of it evaluation after each episode); its
+  # evaluated fuel still moved by 0.5 % from episode to episode at the end (14.05-14.20 kWh).
+  episodes: 10
+  # Random trips of 3 to 5 WLTP-C3s (70-116 km), so that the policy meets trips of other
+  # lengths than the one evaluated; none of udds, hwfet, us06, nedc (the mixed test trip).
+  cycle_augment:
+    trip_parts: [wltp_c3]
+    trip_parts_min: 3
+    trip_parts_max: 5
