@@ -35,12 +35,6 @@ agent:
   noise:
     # A uniform action now and then keeps engine-on reachable after the actor settles.
     epsilon: 0.1
-  # The actor climbs Q averaged over N(0, 0.3^2) noise on its action (SAC's objective at a fixed
-  # spread), so that its gradient sees across the jump between engine off and an idling engine
-  # at low demand. C-MAX and Sonata, seeds 0 and 1, all five cycles passed (20 of 20, against
-  # 18); on NEDC, C-MAX s0 95.5 % of DP ending +0.026 -> 97.3 %, +0.017; Sonata s1 94.6 %,
-  # +0.020 -> 95.6 %, +0.015 (scripts/results/cs_variants.txt, variant sm3).
-  actor_smoothing_sigma: 0.3
 
 train:
   episodes: 10
