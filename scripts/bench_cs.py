@@ -27,6 +27,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
+from _bench import train_timed, trained_earlier
 
 FUEL_LIMIT = {"wltp_c3": 1.03}   # x DP's SOC-corrected fuel; other cycles 1.05
 OTHER_LIMIT = 1.05
@@ -35,38 +36,11 @@ SOC_TOLERANCE = 0.02
 
 
 def _train(vehicle: str, seed: int, out: Path, overrides: list[str]) -> dict:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from hev_rl.config import compose
-    from hev_rl.train import train
-
-    run_dir = out / "runs" / f"{vehicle}_s{seed}"
-    cfg = compose("train", ["experiment=cs", f"vehicle={vehicle}", f"seed={seed}",
-                            "train.progress=false", f"run_dir={run_dir}", *overrides])
-    began, began_cpu = time.perf_counter(), time.process_time()
-    train(cfg)
-    wall_s = time.perf_counter() - began
-    # CPU time of this process alone: what the training costs on one core, whatever else the
-    # machine runs meanwhile (wall time on a shared machine is not).
-    cpu_s = time.process_time() - began_cpu
-    last = pd.read_csv(run_dir / "metrics.csv").iloc[-1]
-    return {"vehicle": vehicle, "seed": seed, "run_dir": str(run_dir), "wall_s": wall_s,
-            "cpu_s": cpu_s,
-            "env_steps": int(last.env_steps), "updates": int(last.updates),
-            "env_steps_per_s": last.env_steps / wall_s, "updates_per_s": last.updates / wall_s}
+    return train_timed("cs", vehicle, seed, out, overrides)
 
 
 def _earlier(vehicle: str, seed: int, out: Path, overrides: list[str]) -> dict:
-    """A training row for a run trained by an earlier call (--evaluate-only): its last metrics;
-    its wall time as the run recorded it."""
-    run_dir = out / "runs" / f"{vehicle}_s{seed}"
-    if not (run_dir / "checkpoints" / "final.pt").is_file():
-        raise SystemExit(f"error: {run_dir} has no final checkpoint: train it first")
-    last = pd.read_csv(run_dir / "metrics.csv").iloc[-1]
-    return {"vehicle": vehicle, "seed": seed, "run_dir": str(run_dir), "wall_s": last.wall_s,
-            "cpu_s": float("nan"),
-            "env_steps": int(last.env_steps), "updates": int(last.updates),
-            "env_steps_per_s": last.env_steps / last.wall_s,
-            "updates_per_s": last.updates / last.wall_s}
+    return trained_earlier(vehicle, seed, out)
 
 
 def _references(vehicle: str, cycle: str, init_soc: float) -> list[dict]:

@@ -31,6 +31,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
+from _bench import train_timed, trained_earlier
 
 WLTP_TRIP = "wltp_c3*4"
 MIXED_TRIP = "udds+hwfet+us06+hwfet+udds+nedc"
@@ -44,31 +45,11 @@ STRATEGIES = ("rule", "dp", "ecms")
 
 
 def _train(vehicle: str, seed: int, out: Path, overrides: list[str]) -> dict:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from hev_rl.config import compose
-    from hev_rl.train import train
-
-    run_dir = out / "runs" / f"{vehicle}_s{seed}"
-    cfg = compose("train", ["experiment=trip", f"vehicle={vehicle}", f"seed={seed}",
-                            "train.progress=false", f"run_dir={run_dir}", *overrides])
-    began, cpu_began = time.perf_counter(), time.process_time()
-    train(cfg)
-    wall_s, cpu_s = time.perf_counter() - began, time.process_time() - cpu_began
-    last = pd.read_csv(run_dir / "metrics.csv").iloc[-1]
-    return {"vehicle": vehicle, "seed": seed, "run_dir": str(run_dir), "wall_s": wall_s,
-            "cpu_s": cpu_s, "env_steps": int(last.env_steps), "updates": int(last.updates)}
+    return train_timed("trip", vehicle, seed, out, overrides)
 
 
 def _earlier(vehicle: str, seed: int, out: Path, overrides: list[str]) -> dict:
-    """A training row for a run trained by an earlier call (--evaluate-only): its wall time as
-    the run recorded it (no CPU time)."""
-    run_dir = out / "runs" / f"{vehicle}_s{seed}"
-    if not (run_dir / "checkpoints" / "final.pt").is_file():
-        raise SystemExit(f"error: {run_dir} has no final checkpoint: train it first")
-    last = pd.read_csv(run_dir / "metrics.csv").iloc[-1]
-    return {"vehicle": vehicle, "seed": seed, "run_dir": str(run_dir), "wall_s": last.wall_s,
-            "cpu_s": float("nan"), "env_steps": int(last.env_steps),
-            "updates": int(last.updates)}
+    return trained_earlier(vehicle, seed, out)
 
 
 def _metrics(res) -> dict:

@@ -1,0 +1,50 @@
+"""What the training benchmarks share (scripts/bench_cs.py, scripts/bench_trips.py): one timed
+training of an experiment preset per (vehicle, seed) in its own process, and the same row read
+back from a run trained by an earlier call."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pandas as pd
+
+
+def run_dir_of(out: Path, vehicle: str, seed: int) -> Path:
+    return out / "runs" / f"{vehicle}_s{seed}"
+
+
+def _row(vehicle: str, seed: int, run_dir: Path, wall_s: float, cpu_s: float) -> dict:
+    last = pd.read_csv(run_dir / "metrics.csv").iloc[-1]
+    return {"vehicle": vehicle, "seed": seed, "run_dir": str(run_dir), "wall_s": wall_s,
+            "cpu_s": cpu_s, "env_steps": int(last.env_steps), "updates": int(last.updates),
+            "env_steps_per_s": last.env_steps / wall_s, "updates_per_s": last.updates / wall_s}
+
+
+def train_timed(experiment: str, vehicle: str, seed: int, out: Path,
+                overrides: list[str]) -> dict:
+    """`hev-rl train experiment=... vehicle=... seed=...` into out/runs/<vehicle>_s<seed>, with
+    its wall time and this process's CPU time: what the training costs on one core, whatever
+    else the machine runs meanwhile (wall time on a shared machine is not)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from hev_rl.config import compose
+    from hev_rl.train import train
+
+    run_dir = run_dir_of(out, vehicle, seed)
+    cfg = compose("train", [f"experiment={experiment}", f"vehicle={vehicle}", f"seed={seed}",
+                            "train.progress=false", f"run_dir={run_dir}", *overrides])
+    began, began_cpu = time.perf_counter(), time.process_time()
+    train(cfg)
+    return _row(vehicle, seed, run_dir, time.perf_counter() - began,
+                time.process_time() - began_cpu)
+
+
+def trained_earlier(vehicle: str, seed: int, out: Path) -> dict:
+    """The same row for a run trained by an earlier call (--evaluate-only): its wall time as the
+    run recorded it, no CPU time."""
+    run_dir = run_dir_of(out, vehicle, seed)
+    if not (run_dir / "checkpoints" / "final.pt").is_file():
+        raise SystemExit(f"error: {run_dir} has no final checkpoint: train it first")
+    wall_s = float(pd.read_csv(run_dir / "metrics.csv").iloc[-1].wall_s)
+    return _row(vehicle, seed, run_dir, wall_s, float("nan"))
