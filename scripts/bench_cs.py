@@ -27,7 +27,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
-from _bench import train_timed, trained_earlier
+from _bench import evaluate_final, train_timed, trained_earlier
 
 FUEL_LIMIT = {"wltp_c3": 1.03}   # x DP's SOC-corrected fuel; other cycles 1.05
 OTHER_LIMIT = 1.05
@@ -66,20 +66,7 @@ def _metrics(res) -> dict:
 
 
 def _evaluate(train_row: dict, cycles: list[str]) -> list[dict]:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from hev_rl.evaluate import evaluate_policy
-    from hev_rl.simulate import resolve_cycle
-    from hev_rl.transfer import open_run
-
-    run = open_run(Path(train_row["run_dir"]))
-    policy = run.policy("final.pt")
-    rows = []
-    for name in cycles:
-        cyc = resolve_cycle(name)
-        res = evaluate_policy(policy, run.vehicle, cyc, run.env_cfg, run.reward_cfg).result
-        rows.append({"vehicle": train_row["vehicle"], "seed": train_row["seed"], "cycle": name,
-                     "strategy": "rl", **_metrics(res)})
-    return rows
+    return evaluate_final(train_row, cycles, _metrics)
 
 
 def judge(cells: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:

@@ -31,7 +31,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
-from _bench import train_timed, trained_earlier
+from _bench import evaluate_final, train_timed, trained_earlier
 
 WLTP_TRIP = "wltp_c3*4"
 MIXED_TRIP = "udds+hwfet+us06+hwfet+udds+nedc"
@@ -73,20 +73,7 @@ def _references(vehicle: str, trip: str, missing: list[str]) -> list[dict]:
 
 
 def _evaluate(train_row: dict, trips: list[str]) -> list[dict]:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from hev_rl.evaluate import evaluate_policy
-    from hev_rl.simulate import resolve_cycle
-    from hev_rl.transfer import open_run
-
-    run = open_run(Path(train_row["run_dir"]))
-    policy = run.policy("final.pt")
-    rows = []
-    for trip in trips:
-        res = evaluate_policy(policy, run.vehicle, resolve_cycle(trip), run.env_cfg,
-                              run.reward_cfg).result
-        rows.append({"vehicle": train_row["vehicle"], "seed": train_row["seed"], "cycle": trip,
-                     "strategy": "rl", **_metrics(res)})
-    return rows
+    return evaluate_final(train_row, trips, _metrics)
 
 
 def judge(cells: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:

@@ -110,6 +110,21 @@ def test_td_error_equals_the_hand_computed_target(monkeypatch, target_dropout, t
     np.testing.assert_allclose(out["td_error"], expected, rtol=1e-5, atol=1e-5)
 
 
+def test_a_one_step_critic_targets_the_scaled_reward_alone(monkeypatch):
+    """gamma 0 (experiment=cs) skips the target networks: the TD target is the scaled reward,
+    the same as reward + 0 x next Q, whatever the targets and done flags hold."""
+    monkeypatch.setattr(networks, "mc_dropout", pattern_dropout)
+    torch.manual_seed(0)
+    cfg = tiny_cfg("agent.gamma=0.0")
+    agent = DDPG(OBS_DIM, 1, cfg)
+    shake(agent)
+    batch = make_batch(np.random.default_rng(0), 8, done=np.array([0, 1] * 4))
+    p = float(cfg.critic_dropout)
+    expected = 0.5 * batch.reward - np_critic(agent.critic, batch.obs, batch.action, True, p)
+    out = agent.update(batch)
+    np.testing.assert_allclose(out["td_error"], expected, rtol=1e-5, atol=1e-5)
+
+
 def test_critic_loss_and_its_gradient_are_importance_weighted(monkeypatch):
     cfg = tiny_cfg("agent.critic_dropout=0.0")
     torch.manual_seed(1)

@@ -16,10 +16,12 @@ Options beyond the paper (conf/agent/ddpg.yaml; all off by default):
   actor_smoothing_sigma  > 0: the actor climbs the critic averaged over Gaussian noise on its
                        action, E[Q(s, clip(pi(s) + eps))], eps ~ N(0, sigma^2), with
                        actor_smoothing_samples draws per state: SAC's reparametrised objective
-                       with a fixed spread (SB3's SAC was ahead of us on NEDC and US06 in
+                       with a fixed spread (SB3's SAC was ahead of us on US06 in
                        scripts/compare_peers.py). Where Q jumps in the action (engine off at
                        u <= 0, an engine burning idle fuel just above it), the averaged Q slopes
-                       across the jump, so the gradient can carry the actor over it.
+                       across the jump, so the gradient can carry the actor over it. Measured
+                       at 0.3 on experiment=cs: 69/75 benchmark cells against 71/75 without
+                       (scripts/results/bench_cs_smooth.txt), so it is off there.
 """
 
 from __future__ import annotations
