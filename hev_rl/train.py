@@ -46,7 +46,7 @@ METRIC_COLUMNS = ["episode", "train_return", "total_kwh", "fuel_kwh", "ess_kwh",
                   "q_mean", "q_std", "env_steps", "updates"]
 # Keys that may change when a run is resumed; anything else is the run's identity.
 RESUMABLE_KEYS = ("train.episodes", "train.progress", "train.torch_threads", "train.tensorboard",
-                  "train.tensorboard_every",
+                  "train.tensorboard_every", "train.eval_every_episodes",
                   "train.interrupt_at_step", "train.resume")
 
 
@@ -101,6 +101,7 @@ def check_train_config(cfg: DictConfig) -> None:
     positive("train.episodes", t.episodes, integer=True)
     positive("train.torch_threads", t.torch_threads, integer=True)
     positive("train.tensorboard_every", t.tensorboard_every, integer=True)
+    positive("train.eval_every_episodes", t.eval_every_episodes, integer=True)
     if a.grad_clip is not None:
         positive("agent.grad_clip", a.grad_clip)
     for key in ("batch_size", "buffer_size", "updates_per_step", "mc_samples",
@@ -129,6 +130,10 @@ def check_train_config(cfg: DictConfig) -> None:
     if a.actor_smoothing_sigma < 0:
         raise HevRlError(f"agent.actor_smoothing_sigma={a.actor_smoothing_sigma}: must be >= 0 "
                          "(0: off)")
+    decay = a.get("actor_smoothing_decay_until")
+    if decay is not None and not (isinstance(decay, (int, float)) and 0 < decay <= 1):
+        raise HevRlError(f"agent.actor_smoothing_decay_until={decay!r}: must be null (a constant "
+                         "spread) or a share of training in (0, 1]")
     if not 0 <= t.init_soc_spread <= 1:
         raise HevRlError(f"train.init_soc_spread={t.init_soc_spread}: must be in [0, 1]")
     if a.replay.type == "prioritized":
@@ -222,6 +227,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     # Read once: each OmegaConf lookup in the step loop cost ~3 % of a training's time (cProfile).
     updates_per_step = int(cfg.agent.updates_per_step)
     episodes = int(cfg.train.episodes)
+    eval_every = int(cfg.train.eval_every_episodes)
     batch_size = int(cfg.agent.batch_size)
     session_start = time.perf_counter()
     bar = _progress(cfg, planned_steps, loop.total_steps)
@@ -271,28 +277,24 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
                             + loop.step * steps_per_episode / episode_steps) / planned_steps
                 for _ in range(updates_per_step):
                     batch = buffer.sample(batch_size, progress=progress)
-                    out = agent.update(batch)
+                    out = agent.update(batch, progress)
                     buffer.update_priorities(batch.index, out["td_error"])
                     board.update(agent, out, batch, buffer, progress)
             bar.update(1)
             if interrupt_at is not None and loop.total_steps == int(interrupt_at):
                 stop.requested = True
             if terminated or truncated:
-                ev = evaluate_policy(agent, veh, cyc, env_cfg, reward_cfg)
-                row = {"episode": loop.episode, "train_return": loop.episode_return,
-                       **{k: ev.result.metrics[k] for k in ("total_kwh", "fuel_kwh", "ess_kwh",
-                                                            "final_soc", "max_speed_miss_mps")},
-                       "wall_s": wall_s(),
-                       "soc_corrected_fuel_kwh": ev.result.soc_corrected_fuel_kwh,
-                       "eval_return": ev.episode_return, "q_mean": ev.q_mean, "q_std": ev.q_std,
-                       "env_steps": loop.total_steps, "updates": agent.updates}
-                loop.rows.append(row)
-                board.episode(row)
+                ev = None
+                if loop.episode % eval_every == 0 or loop.episode == episodes:
+                    ev = evaluate_policy(agent, veh, cyc, env_cfg, reward_cfg)
+                loop.rows.append(_metrics_row(loop, ev, wall_s(), agent.updates))
+                board.episode(loop.rows[-1])
                 runs.write_frame(run_dir / "metrics.csv", pd.DataFrame(loop.rows,
                                                                        columns=METRIC_COLUMNS))
-                bar.set_postfix_str(f"ep {loop.episode}: {ev.result.total_kwh:.3f} kWh "
-                                    f"(rule {rule.total_kwh:.3f}), miss "
-                                    f"{ev.result.max_speed_miss_mps:.2f} m/s")
+                if ev is not None:
+                    bar.set_postfix_str(f"ep {loop.episode}: {ev.result.total_kwh:.3f} kWh "
+                                        f"(rule {rule.total_kwh:.3f}), miss "
+                                        f"{ev.result.max_speed_miss_mps:.2f} m/s")
                 episode_done = loop.episode
                 loop.episode += 1
                 loop.step = 0
@@ -302,7 +304,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
                 if episode_done in list(cfg.train.checkpoint_episodes or []):
                     _copy_atomic(run_dir / "checkpoints" / "last.pt",
                                  run_dir / "checkpoints" / f"episode_{episode_done}.pt")
-                last_eval = ev
+                last_eval = ev if ev is not None else last_eval
                 if episode_callback is not None:
                     episode_callback(episode_done, agent)
             if stop.requested:  # the step is complete: its state is consistent
@@ -323,6 +325,19 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
             last_eval = evaluate_policy(agent, veh, cyc, env_cfg, reward_cfg)
         _write_figures(run_dir, loop.rows, last_eval.result, rule, veh, cyc)
     return run_dir
+
+
+def _metrics_row(loop: LoopState, ev, wall_s: float, updates: int) -> dict:
+    """metrics.csv's row for the episode just ended; the evaluation's columns are NaN for an
+    episode that was not evaluated (train.eval_every_episodes)."""
+    row = {"episode": loop.episode, "train_return": loop.episode_return, "wall_s": wall_s,
+           "env_steps": loop.total_steps, "updates": updates}
+    if ev is None:
+        return row  # the frame fills the missing columns with NaN
+    return {**row, **{k: ev.result.metrics[k] for k in ("total_kwh", "fuel_kwh", "ess_kwh",
+                                                         "final_soc", "max_speed_miss_mps")},
+            "soc_corrected_fuel_kwh": ev.result.soc_corrected_fuel_kwh,
+            "eval_return": ev.episode_return, "q_mean": ev.q_mean, "q_std": ev.q_std}
 
 
 def exploration_action(agent: DDPG, obs: np.ndarray, noise, rng: np.random.Generator,

@@ -16,8 +16,10 @@ charge-sustaining start (min_soc + env.cs_soc_margin), and its SOC-corrected fue
 with DP's from the same start by `hev_rl.transfer.add_share_of_optimum` (share_of_dp_pct =
 100 x DP / policy; on_dp_trace: the policy's speed miss within DP's + 0.1 m/s; off the trace the
 share flatters, since driving slower takes less energy, so the tables count only on-trace seeds).
-wall_s is training time only: the evaluations made here are not counted (our agent's own
-evaluation on the training cycle after each episode, part of `train`, is).
+wall_s is training time only: the evaluations made here are not counted. Our agent's trainer
+evaluates on the training cycle only after its last episode (train.eval_every_episodes = the
+episode count; that one evaluation is counted), since the scoring here does the same for every
+learner after every episode (before 2026-12-17 it evaluated after each episode, ~7 % of its time).
 
 Writes to --out (default outputs/peers, or outputs/peers_<experiment> for other experiments):
 peers.csv (one row per learner, seed, vehicle and cycle, after the last episode), peers_curve.csv
@@ -260,6 +262,10 @@ def train_ours(problem: Problem, on_episode: EpisodeHook) -> int:
     with tempfile.TemporaryDirectory(prefix="peers_ours_") as tmp:
         cfg = problem.cfg.copy()
         cfg.run_dir = str(Path(tmp) / "run")
+        # The scorer evaluates every learner after every episode (not timed); the trainer's own
+        # evaluation of the same policy on the training cycle would be counted, so only the
+        # last episode's is kept (the run's metrics.csv and figures need one).
+        cfg.train.eval_every_episodes = int(cfg.train.episodes)
         # With cycle augmentation the episodes vary in length; the plain cycle is the budget.
         train(cfg, episode_callback=lambda episode, agent: on_episode(
             episode * steps_per_episode, agent))

@@ -82,9 +82,23 @@ MUTANTS = [
            '        self.actor.load_state_dict(state["actor"])\n', "", LEARNER,
            "the state round trip not restoring the actor"),
     Mutant("dropout_on_the_input_only", "hev_rl/agent/networks.py",
-           "last_site = len(self.layers) - 1 if self.dropout_input else len(self.layers)",
-           "last_site = 1 if self.dropout_input else len(self.layers)", LEARNER,
+           "            return k < len(self.layers) - 1\n",
+           "            return k < 1\n", LEARNER,
            "'dropout before each hidden layer' with dropout on the input only"),
+    # --- the explicit-gradient update (the default path; autograd is its reference) ---
+    Mutant("explicit_critic_grad_unweighted", "hev_rl/agent/ddpg.py",
+           "grad_q = -((torch.ones(()).expand(n) / n * weight) * (2.0 * error))",
+           "grad_q = -((torch.ones(()).expand(n) / n) * (2.0 * error))", LEARNER,
+           "the explicit critic gradient without importance weights"),
+    Mutant("explicit_backward_ignores_dropout", "hev_rl/agent/networks.py",
+           "                grad = grad * tape.masks[k]\n", "                pass\n", LEARNER,
+           "the explicit backward not passing the gradient through the dropout masks"),
+    Mutant("explicit_actor_ignores_tanh", "hev_rl/agent/networks.py",
+           "grad = torch.ops.aten.tanh_backward(grad_u, tape.outputs[-1])", "grad = grad_u",
+           LEARNER, "the explicit actor gradient skipping the tanh's derivative"),
+    Mutant("explicit_actor_descends_q", "hev_rl/agent/ddpg.py",
+           "torch.full((), -1.0).expand(n) / n", "torch.full((), 1.0).expand(n) / n", LEARNER,
+           "the explicit actor gradient minimising Q"),
     # --- more ---
     Mutant("target_uses_online_actor", "hev_rl/agent/ddpg.py",
            "next_u = self.actor_target(next_obs)", "next_u = self.actor(next_obs)", LEARNER,
@@ -118,7 +132,7 @@ MUTANTS = [
            "policy_u + self.action_prior).pow(2).mean()", LEARNER,
            "the action prior pulling toward -prior"),
     Mutant("updates_per_step_ignored", "hev_rl/train.py",
-           "for _ in range(int(cfg.agent.updates_per_step)):", "for _ in range(1):", LOOP,
+           "for _ in range(updates_per_step):", "for _ in range(1):", LOOP,
            "agent.updates_per_step without effect"),
     Mutant("uniform_replay_is_prioritized", "hev_rl/train.py",
            "    if replay.type == \"uniform\":\n        return ReplayBuffer(",
@@ -171,8 +185,10 @@ def run_tests(copy: Path, tests: tuple[str, ...]) -> tuple[int, str, float]:
         raise SystemExit(f"error: the scratch copy is not what gets imported: {check.stdout}"
                          f"{check.stderr}")
     start = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                           *tests], cwd=copy, env=env, capture_output=True, text=True)
+    # One process (-n 0): with xdist, -x ends in an interrupt (exit 2) rather than a failure.
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-n", "0", "-p",
+                           "no:cacheprovider", *tests], cwd=copy, env=env, capture_output=True,
+                          text=True)
     return proc.returncode, proc.stdout + proc.stderr, time.perf_counter() - start
 
 

@@ -72,6 +72,63 @@ def test_our_adam_equals_torchs():
         torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-7)
 
 
+def test_flattened_parameters_stay_the_modules_own():
+    """Adam moves the parameters into one flat tensor: the module's parameters are views of it,
+    a step moves what the module computes with, and load_state_dict lands in the flat tensor."""
+    torch.manual_seed(4)
+    net = Critic(3, 1, [8], 0.0)
+    opt = Adam(list(net.parameters()), lr=0.1)
+    x, a = torch.randn(5, 3), torch.randn(5, 1)
+    before = net(x, a).detach().clone()
+    opt.step([torch.ones_like(p) for p in net.parameters()])
+    assert not torch.equal(net(x, a), before)
+    offsets = np.cumsum([0] + [p.numel() for p in net.parameters()])[:-1]
+    assert all(p.data_ptr() == opt.flat[o:].data_ptr()
+               for p, o in zip(net.parameters(), offsets, strict=True))
+    other = Critic(3, 1, [8], 0.0)
+    net.load_state_dict(other.state_dict())
+    torch.testing.assert_close(opt.flat, torch.cat([p.reshape(-1) for p in other.parameters()]),
+                               rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("overrides", [
+    # experiment=cs's learner: one-step critic, dropout on hidden units only, no prior
+    ["gamma=0.0", "critic_dropout_input=false", "action_prior_weight=0"],
+    [],  # the paper's: dropout on the inputs too, the prior toward engine-off, gamma 0.95
+    ["target_dropout=true", "grad_clip=0.05"],
+])
+def test_explicit_gradients_are_autograds_to_the_bit(agent_cfg, overrides):
+    """The update's hand-written backward (hev_rl/agent/networks.py) against autograd on the
+    same losses: 40 updates from the same weights and torch generator give identical weights,
+    optimiser states, TD errors and losses. A flipped sign, a dropped term (the weights, the
+    prior, a dropout mask in the backward) or a reordered op breaks the equality."""
+    from omegaconf import OmegaConf
+    cfg = OmegaConf.merge(agent_cfg, OmegaConf.from_dotlist(overrides))
+    runs = []
+    for explicit in (True, False):
+        torch.manual_seed(7)
+        agent = DDPG(4, 1, cfg, explicit_gradients=explicit)
+        assert agent.explicit_gradients is explicit
+        rng = np.random.default_rng(7)
+        outs = []
+        for _ in range(40):
+            batch = random_batch(rng, 32, done=0.0)
+            batch = batch._replace(weight=rng.uniform(0.2, 1.0, 32).astype(np.float32))
+            outs.append(agent.update(batch))
+        runs.append((agent.state_dict(), outs))
+    (state_a, outs_a), (state_b, outs_b) = runs
+    for key in ("actor", "critic", "actor_target", "critic_target"):
+        for name, tensor in state_a[key].items():
+            assert torch.equal(tensor, state_b[key][name]), (key, name)
+    for key in ("actor_opt", "critic_opt"):
+        for a, b in zip(state_a[key]["exp_avg_sq"], state_b[key]["exp_avg_sq"], strict=True):
+            assert torch.equal(a, b)
+    for a, b in zip(outs_a, outs_b, strict=True):
+        np.testing.assert_array_equal(a["td_error"], b["td_error"])
+        assert (a["critic_loss"], a["actor_loss"]) == (b["critic_loss"], b["actor_loss"])
+    assert state_a["updates"] == 40
+
+
 @pytest.mark.slow  # 10-25 s: kept out of the 4-minute default run
 def test_update_fits_the_td_target(agent_cfg):
     """On a fixed batch with terminal transitions, the critic converges to the reward."""

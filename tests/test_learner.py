@@ -52,8 +52,10 @@ def pattern_mask(shape) -> np.ndarray:
     return ((rows + cols) % 3 != 0).astype(np.float64)
 
 
-def pattern_dropout(x: torch.Tensor, p: float) -> torch.Tensor:
-    return x * torch.as_tensor(pattern_mask(tuple(x.shape)), dtype=x.dtype) / (1.0 - p)
+def pattern_dropout_mask(x: torch.Tensor, p: float) -> torch.Tensor:
+    """The stand-in for networks.dropout_mask, which both the autograd and the explicit-gradient
+    passes draw their masks from."""
+    return torch.as_tensor(pattern_mask(tuple(x.shape)), dtype=x.dtype) / (1.0 - p)
 
 
 def np_actor(net, obs: np.ndarray) -> np.ndarray:
@@ -88,7 +90,7 @@ def shake(agent: DDPG) -> None:
 @pytest.mark.parametrize("target_dropout", [False, True])
 @pytest.mark.parametrize("twin", [False, True])
 def test_td_error_equals_the_hand_computed_target(monkeypatch, target_dropout, twin):
-    monkeypatch.setattr(networks, "mc_dropout", pattern_dropout)
+    monkeypatch.setattr(networks, "dropout_mask", pattern_dropout_mask)
     torch.manual_seed(0)
     cfg = tiny_cfg(f"agent.target_dropout={str(target_dropout).lower()}",
                    f"agent.twin_critics={str(twin).lower()}")
@@ -113,7 +115,7 @@ def test_td_error_equals_the_hand_computed_target(monkeypatch, target_dropout, t
 def test_a_one_step_critic_targets_the_scaled_reward_alone(monkeypatch):
     """gamma 0 (experiment=cs) skips the target networks: the TD target is the scaled reward,
     the same as reward + 0 x next Q, whatever the targets and done flags hold."""
-    monkeypatch.setattr(networks, "mc_dropout", pattern_dropout)
+    monkeypatch.setattr(networks, "dropout_mask", pattern_dropout_mask)
     torch.manual_seed(0)
     cfg = tiny_cfg("agent.gamma=0.0")
     agent = DDPG(OBS_DIM, 1, cfg)
@@ -169,7 +171,10 @@ def quadratic_critic(agent: DDPG, best_u):
 
 def test_the_actor_climbs_the_critic_to_its_maximum():
     torch.manual_seed(2)
-    agent = DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_lr=0.01", "agent.action_prior_weight=0"))
+    # The critic's forward is replaced by a known function, which only the autograd path
+    # differentiates; the explicit path equals that path to the bit (tests/test_agent.py).
+    agent = DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_lr=0.01", "agent.action_prior_weight=0"),
+                 explicit_gradients=False)
 
     def best_u(obs):
         return 0.6 * torch.tanh(obs[:, 0])
@@ -189,7 +194,7 @@ def test_action_prior_pulls_the_actor_where_the_critic_is_flat():
         torch.manual_seed(3)
         cfg = tiny_cfg("agent.actor_lr=0.01", f"agent.action_prior_weight={weight}",
                        "agent.action_prior=-1.0")
-        agent = DDPG(OBS_DIM, 1, cfg)
+        agent = DDPG(OBS_DIM, 1, cfg, explicit_gradients=False)  # a replaced forward, as above
         quadratic_critic(agent, lambda obs: 0.0 * obs[:, 0])
         agent.critic.forward = (lambda f: (lambda o, a: 0.0 * f(o, a)))(agent.critic.forward)
         batch = make_batch(np.random.default_rng(3), 32)
@@ -212,7 +217,8 @@ def test_actor_smoothing_carries_the_actor_across_a_jump_in_q():
         torch.manual_seed(5)
         agent = DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_lr=0.01", "agent.action_prior_weight=0",
                                           f"agent.actor_smoothing_sigma={sigma}",
-                                          "agent.actor_smoothing_samples=8"))
+                                          "agent.actor_smoothing_samples=8"),
+                     explicit_gradients=False)  # a replaced forward (sigma 0 would be explicit)
         params = list(agent.critic.parameters())
 
         def q(obs, a, params=params):
@@ -234,6 +240,28 @@ def test_actor_smoothing_carries_the_actor_across_a_jump_in_q():
             assert np.all(after < 0.0)
         else:
             assert np.all(np.abs(after - 0.5) < 0.15)
+
+
+def test_annealed_smoothing_falls_linearly_and_then_is_the_plain_update():
+    """actor_smoothing_decay_until=0.5: the spread falls from sigma to 0 at half of training;
+    past that an update is the unsmoothed agent's to the bit (same weights, same draws)."""
+    smooth = DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_smoothing_sigma=0.3",
+                                       "agent.actor_smoothing_decay_until=0.5"))
+    assert [smooth.smoothing_sigma_at(p) for p in (0.0, 0.25, 0.5, 0.9)] == pytest.approx(
+        [0.3, 0.15, 0.0, 0.0])
+    constant = DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_smoothing_sigma=0.3"))
+    assert constant.smoothing_sigma_at(0.9) == 0.3
+    agents = []
+    for sigma, progress in ((0.3, 0.2), (0.0, 0.2), (0.3, 0.6), (0.0, 0.6)):
+        torch.manual_seed(6)
+        agent = DDPG(OBS_DIM, 1, tiny_cfg(f"agent.actor_smoothing_sigma={sigma}",
+                                          "agent.actor_smoothing_decay_until=0.5"))
+        batch = make_batch(np.random.default_rng(6), 16)
+        for _ in range(3):
+            agent.update(batch, progress)
+        agents.append(agent.actor_opt.flat.clone())
+    assert not torch.equal(agents[0], agents[1])  # still smoothing at 20 % of training
+    assert torch.equal(agents[2], agents[3])      # past 50 %: the plain update
 
 
 def test_the_full_agent_solves_a_one_state_bandit():

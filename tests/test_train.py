@@ -103,6 +103,10 @@ def test_ctrl_c_saves_and_says_how_to_resume(short_cycle, tmp_path):
     (["env.observe_powertrain=maybe"], "env.observe_powertrain='maybe': allowed true, false"),
     (["agent.gamma=2"], "agent.gamma=2: must be in [0, 1]"),
     (["train.episodes=0"], "train.episodes=0: must be a positive integer"),
+    (["train.eval_every_episodes=0"], "train.eval_every_episodes=0: must be a positive integer"),
+    (["agent.actor_smoothing_decay_until=1.5"],
+     "agent.actor_smoothing_decay_until=1.5: must be null (a constant spread) or a share of "
+     "training in (0, 1]"),
     (["agent.replay.type=fancy"], "agent.replay.type='fancy': allowed prioritized, uniform"),
     (["env.action_map=cubic"], "env.action_map='cubic': allowed linear, deadband"),
     (["vehicle.db_id=1"], "Conv without both an engine and an electric drive"),

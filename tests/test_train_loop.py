@@ -79,8 +79,8 @@ def test_loop_stores_truncation_unterminated_and_hands_every_td_error_to_the_buf
         stored.append((float(terminated), np.array(next_obs)))
         return real_add(self, obs, action, reward, next_obs, terminated)
 
-    def update(self, batch):
-        out = real_update(self, batch)
+    def update(self, batch, progress=0.0):
+        out = real_update(self, batch, progress)
         updates.append((batch.index.copy(), out["td_error"].copy()))
         return out
 
@@ -128,7 +128,7 @@ def test_uniform_replay_ou_noise_and_clipped_gradients_take_effect(minute_cycle,
                                                                     monkeypatch, no_figures):
     sampled, drawn, clipped = [], [], []
     real_sample, real_noise = ReplayBuffer.sample, OrnsteinUhlenbeckNoise.__call__
-    real_gradients = DDPG._gradients
+    real_clipped = DDPG._clipped  # both gradient paths (explicit and autograd) end here
 
     def sample(self, batch_size, progress=0.0):
         batch = real_sample(self, batch_size, progress)
@@ -139,15 +139,15 @@ def test_uniform_replay_ou_noise_and_clipped_gradients_take_effect(minute_cycle,
         drawn.append(self.state.copy())
         return real_noise(self)
 
-    def gradients(self, loss, params):
-        grads = real_gradients(self, loss, params)
+    def gradients(self, grads):
+        grads = real_clipped(self, grads)
         clipped.append(float(torch.linalg.vector_norm(torch.stack(
             [torch.linalg.vector_norm(g) for g in grads]))))
         return grads
 
     monkeypatch.setattr(ReplayBuffer, "sample", sample)
     monkeypatch.setattr(OrnsteinUhlenbeckNoise, "__call__", noise)
-    monkeypatch.setattr(DDPG, "_gradients", gradients)
+    monkeypatch.setattr(DDPG, "_clipped", gradients)
     train(compose("train", quick(minute_cycle, tmp_path / "run", "agent.replay.type=uniform",
                                  "agent.noise.type=ou", "agent.grad_clip=0.01")))
     assert sampled and all(kind is ReplayBuffer and np.all(w == 1.0) for kind, w in sampled)
@@ -275,3 +275,22 @@ def test_resume_from_an_episode_checkpoint_after_sigkill(minute_cycle, uninterru
     resume = [f"train.resume={run}", "train.progress=false"]
     train(compose("train", resume), resume)
     assert_same_run(run, uninterrupted)
+
+
+def test_episodes_left_unevaluated_train_exactly_as_evaluated_ones(minute_cycle, tmp_path,
+                                                                  no_figures):
+    """train.eval_every_episodes=2 over 3 episodes evaluates after episodes 2 and 3 (the last):
+    episode 1's evaluation columns are empty, and every other number equals that of the run
+    evaluated after each episode (evaluating never moves the training's generators)."""
+    runs = {}
+    for every in (1, 2):
+        run_dir = tmp_path / f"every{every}"
+        train(compose("train", quick(minute_cycle, run_dir, "train.episodes=3",
+                                     f"train.eval_every_episodes={every}")))
+        runs[every] = metrics(run_dir)
+    sparse, full = runs[2], runs[1]
+    assert sparse.loc[0, ["total_kwh", "eval_return", "q_mean"]].isna().all()
+    assert sparse.loc[1:, "total_kwh"].notna().all() and full.total_kwh.notna().all()
+    pd.testing.assert_frame_equal(sparse.loc[1:], full.loc[1:])
+    pd.testing.assert_frame_equal(sparse[["train_return", "env_steps", "updates"]],
+                                  full[["train_return", "env_steps", "updates"]])

@@ -18,6 +18,10 @@ actor_search_points: 0
 # draws per state (SAC's reparametrised objective at a fixed spread; see hev_rl/agent/ddpg.py).
 actor_smoothing_sigma: 0.0
 actor_smoothing_samples: 4
+# null: the spread stays actor_smoothing_sigma; a share of training in (0, 1]: it falls linearly
+# to 0 there (a wide spread early, to cross the engine on/off jump; none at the end, so that the
+# final policy is fitted to Q itself rather than to its average over a spread).
+actor_smoothing_decay_until: null
 mc_samples: 20            # stochastic critic passes for the Q mean and spread at evaluation
 gamma: 0.95               # short horizon: in this problem a bad split costs at once (fuel,
                           # or a speed miss when the battery is empty); measured more stable

@@ -2,6 +2,11 @@
 episodes: 10
 # Continue an interrupted or finished run: train.resume=DIR (its config is reused).
 resume: null
+# Evaluate the policy on the training cycle (metrics.csv, the learning curve) after every this
+# many episodes, and after the last; the other episodes' rows leave the evaluation columns empty.
+# One evaluation costs about 7 % of an episode (cProfile, experiment=cs); scripts/compare_peers.py
+# scores every learner itself and sets this to the episode count.
+eval_every_episodes: 1
 # Checkpoints after these episodes, plus the last one (final.pt).
 checkpoint_episodes: [1]
 # Training episodes start at a SOC drawn uniformly within this of env.init_soc's start (clipped to

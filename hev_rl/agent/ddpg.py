@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from hev_rl.agent.adam import Adam
+from hev_rl.agent.adam import Adam, flatten_parameters_
 from hev_rl.agent.networks import Actor, Critic, mc_dropout_q
 from hev_rl.agent.replay import Batch
 
@@ -44,7 +44,11 @@ def polyak_update(online: list[torch.Tensor], target: list[torch.Tensor], tau: f
 
 
 class DDPG:
-    def __init__(self, obs_dim: int, act_dim: int, cfg: Any):
+    def __init__(self, obs_dim: int, act_dim: int, cfg: Any, explicit_gradients: bool = True):
+        """`explicit_gradients`: one critic without actor search or smoothing (every preset)
+        takes its gradients from the networks' explicit backward (hev_rl/agent/networks.py),
+        autograd's to the bit and ~25 % faster; False, or the other options, use autograd (the
+        reference the explicit path is tested against)."""
         self.gamma = float(cfg.gamma)
         self.tau = float(cfg.tau)
         self.reward_scale = float(cfg.reward_scale)
@@ -55,6 +59,9 @@ class DDPG:
         self.target_dropout = bool(cfg.target_dropout)
         self.search_points = int(cfg.actor_search_points)
         self.smoothing_sigma = float(cfg.actor_smoothing_sigma)
+        # None: the spread stays; a share of training: it falls linearly to 0 there.
+        decay = cfg.get("actor_smoothing_decay_until")
+        self.smoothing_decay_until = None if decay is None else float(decay)
         self.smoothing_samples = int(cfg.actor_smoothing_samples)
         self.actor = Actor(obs_dim, act_dim, list(cfg.actor_hidden))
 
@@ -75,19 +82,24 @@ class DDPG:
         for net in (self.actor_target, *self.critic_targets):
             net.requires_grad_(False)
         self._actor_params = list(self.actor.parameters())
-        self._act_numpy = self.actor.numpy_policy()
         self._critic_params = [p for c in self.critics for p in c.parameters()]
         if self.search_points:
             self._search_grid = torch.linspace(-1.0, 1.0, self.search_points).reshape(-1, 1)
+        # Each optimiser moves its parameters into one flat tensor (hev_rl/agent/adam.py), and
+        # the targets are laid out alike, so that Polyak averaging is one op per network.
         self.actor_opt = Adam(self._actor_params, lr=float(cfg.actor_lr))
         self.critic_opt = Adam(self._critic_params, lr=float(cfg.critic_lr))
-        # (online, target) parameter lists, gathered once: walking the modules every update
-        # costs more than the averaging itself.
-        self._polyak_pairs = [
-            (list(self.actor.parameters()), list(self.actor_target.parameters())),
-            *[(list(c.parameters()), list(t.parameters()))
-              for c, t in zip(self.critics, self.critic_targets, strict=True)],
-        ]
+        targets = [p for net in (self.actor_target, *self.critic_targets) for p in net.parameters()]
+        self._polyak_online = [self.actor_opt.flat, self.critic_opt.flat]
+        n_actor = self.actor_opt.flat.numel()
+        target_flat = flatten_parameters_(targets)
+        self._polyak_target = [target_flat[:n_actor], target_flat[n_actor:]]
+        # numpy views of the live (flattened) actor weights: taken after the flattening.
+        self._act_numpy = self.actor.numpy_policy()
+        self.act_dim = int(act_dim)
+        # Smoothing needs autograd only while its spread is above 0 (see `update`).
+        self.explicit_gradients = (bool(explicit_gradients) and len(self.critics) == 1
+                                   and not self.search_points)
         self.updates = 0
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -95,8 +107,18 @@ class DDPG:
         dropout or normalisation, so it needs no eval mode)."""
         return self._act_numpy(np.atleast_2d(obs))
 
-    def update(self, batch: Batch) -> dict[str, Any]:
-        """One gradient step of critic and actor on `batch`; returns TD errors and losses."""
+    def smoothing_sigma_at(self, progress: float) -> float:
+        """The actor-smoothing spread at this share of training (actor_smoothing_decay_until:
+        linearly from actor_smoothing_sigma to 0 there, then 0)."""
+        if self.smoothing_decay_until is None:
+            return self.smoothing_sigma
+        remaining = 1.0 - min(max(progress, 0.0), 1.0) / self.smoothing_decay_until
+        return self.smoothing_sigma * max(remaining, 0.0)
+
+    def update(self, batch: Batch, progress: float = 0.0) -> dict[str, Any]:
+        """One gradient step of critic and actor on `batch`; returns TD errors and losses.
+        `progress` (the share of training done, in [0, 1]) sets an annealed smoothing spread."""
+        sigma = self.smoothing_sigma_at(progress) if self.smoothing_sigma > 0 else 0.0
         obs = torch.as_tensor(batch.obs)
         action = torch.as_tensor(batch.action)
         reward = torch.as_tensor(batch.reward) * self.reward_scale
@@ -115,6 +137,12 @@ class DDPG:
                 for target in self.critic_targets[1:]:
                     next_q = torch.minimum(next_q, target(next_obs, next_u))
                 target_q = reward + self.gamma * not_done * next_q
+        if self.explicit_gradients and sigma <= 0:
+            td_error, critic_loss, actor_loss = self._explicit_steps(obs, action, target_q, weight)
+            polyak_update(self._polyak_online, self._polyak_target, self.tau)
+            self.updates += 1
+            return {"td_error": td_error.numpy(), "critic_loss": float(critic_loss),
+                    "actor_loss": float(actor_loss)}
         td_error = None
         critic_loss = 0.0
         for critic in self.critics:
@@ -131,10 +159,10 @@ class DDPG:
         policy_u = self.actor(obs)
         if self.search_points:
             actor_loss = (policy_u - self._searched_action(obs, policy_u.detach())).pow(2).mean()
-        elif self.smoothing_sigma > 0:
+        elif sigma > 0:
             k = self.smoothing_samples
             # Draws from torch's generator, seeded from the config and saved in checkpoints.
-            noisy_u = (policy_u.unsqueeze(0) + self.smoothing_sigma * torch.randn(
+            noisy_u = (policy_u.unsqueeze(0) + sigma * torch.randn(
                 (k, *policy_u.shape))).clamp(-1.0, 1.0)
             actor_loss = -self.critic(obs.repeat(k, 1), noisy_u.reshape(-1, policy_u.shape[1])
                                       ).mean()
@@ -146,11 +174,41 @@ class DDPG:
                 policy_u - self.action_prior).pow(2).mean()
         self.actor_opt.step(self._gradients(actor_loss, self._actor_params))
 
-        for online, target in self._polyak_pairs:
-            polyak_update(online, target, self.tau)
+        polyak_update(self._polyak_online, self._polyak_target, self.tau)
         self.updates += 1
         return {"td_error": td_error.detach().numpy(), "critic_loss": float(critic_loss.detach()),
                 "actor_loss": float(actor_loss.detach())}
+
+    @torch.no_grad()
+    def _explicit_steps(self, obs: torch.Tensor, action: torch.Tensor, target_q: torch.Tensor,
+                        weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The critic's and the actor's steps of `update` (one critic, plain DDPG actor loss
+        with the optional prior), with the losses' gradients written out. Each line is the op
+        autograd's backward of the same loss runs, in its order, so that the result is the
+        autograd path's to the bit: the mean's 1/n, then the weight, then pow's 2 x error."""
+        n = obs.shape[0]
+        self.critic.set_dropout(True)  # the critic learns under its MC-dropout noise
+        q, tape = self.critic.forward_tape(obs, action)
+        error = target_q - q
+        critic_loss = (weight * error.pow(2)).mean()
+        grad_q = -((torch.ones(()).expand(n) / n * weight) * (2.0 * error))
+        self.critic_opt.step(self._clipped(self.critic.param_grads(tape, grad_q)))
+
+        # The actor climbs the critic's mean estimate (dropout off): loss -mean(Q(s, pi(s))).
+        self.critic.set_dropout(False)
+        policy_u, actor_tape = self.actor.forward_tape(obs)
+        q_pi, critic_tape = self.critic.forward_tape(obs, policy_u)
+        actor_loss = -q_pi.mean()
+        grad_u = self.critic.action_grad(critic_tape, torch.full((), -1.0).expand(n) / n,
+                                         self.act_dim)
+        if self.action_prior_weight:
+            # a tie-breaker toward the prior action (engine off), see conf/agent/ddpg.yaml
+            offset = policy_u - self.action_prior
+            actor_loss = actor_loss + self.action_prior_weight * offset.pow(2).mean()
+            scale = torch.full((), self.action_prior_weight).expand(policy_u.shape)
+            grad_u = grad_u + (scale / policy_u.numel()) * (2.0 * offset)
+        self.actor_opt.step(self._clipped(self.actor.param_grads(actor_tape, grad_u)))
+        return error, critic_loss, actor_loss
 
     @torch.no_grad()
     def _searched_action(self, obs: torch.Tensor, policy_u: torch.Tensor) -> torch.Tensor:
@@ -164,7 +222,10 @@ class DDPG:
         return candidates[best, torch.arange(n)]
 
     def _gradients(self, loss: torch.Tensor, params: list[torch.Tensor]) -> list[torch.Tensor]:
-        grads = list(torch.autograd.grad(loss, params))
+        return self._clipped(list(torch.autograd.grad(loss, params)))
+
+    def _clipped(self, grads: list[torch.Tensor]) -> list[torch.Tensor]:
+        """The gradients scaled to norm grad_clip at most (if set)."""
         if self.grad_clip:
             norm = torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))
             scale = min(1.0, self.grad_clip / (float(norm) + 1e-6))

@@ -9,6 +9,7 @@ arithmetic (it was a quarter of a training run's time).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -21,12 +22,20 @@ def _linear_stack(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Module
     return nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=True))
 
 
+def _weights(layers: nn.ModuleList) -> list[tuple[nn.Parameter, nn.Parameter]]:
+    """(weight, bias) per layer, gathered once: a module attribute lookup costs a microsecond,
+    and the explicit passes make a few dozen per update. The Parameter objects stay the same
+    when their data moves (flatten_parameters_) or is loaded, so the list stays current."""
+    return [(layer.weight, layer.bias) for layer in layers]
+
+
 class Actor(nn.Module):
     """obs -> u in [-1, 1]: ReLU hidden layers, tanh output."""
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int]):
         super().__init__()
         self.layers = _linear_stack(obs_dim, hidden, act_dim)
+        self._wb = _weights(self.layers)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = obs
@@ -34,6 +43,25 @@ class Actor(nn.Module):
             x = torch.relu(F.linear(x, layer.weight, layer.bias))
         last = self.layers[-1]
         return torch.tanh(F.linear(x, last.weight, last.bias))
+
+    @torch.no_grad()
+    def forward_tape(self, obs: torch.Tensor) -> tuple[torch.Tensor, Tape]:
+        """forward() without autograd, keeping what `backward` needs (the same ops)."""
+        x, tape = obs, Tape([], [], [])
+        last = len(self._wb) - 1
+        for k, (weight, bias) in enumerate(self._wb):
+            tape.inputs.append(x)
+            x = F.linear(x, weight, bias)
+            x = torch.relu(x) if k < last else torch.tanh(x)
+            tape.outputs.append(x)
+            tape.masks.append(None)
+        return x, tape
+
+    def param_grads(self, tape: Tape, grad_u: torch.Tensor) -> list[torch.Tensor]:
+        """Gradients of the parameters from the loss's gradient with respect to the output u
+        (tanh's backward first: grad (1 - u^2), as autograd computes it)."""
+        grad = torch.ops.aten.tanh_backward(grad_u, tape.outputs[-1])
+        return backward(self._wb, tape, grad)[0]
 
     def numpy_policy(self):
         """The same forward pass in numpy, on views of the live parameters (the optimiser
@@ -52,12 +80,51 @@ class Actor(nn.Module):
         return act
 
 
+def dropout_mask(x: torch.Tensor, p: float) -> torch.Tensor:
+    """Inverted dropout's mask for `x` from uniform draws, built in place as floats (1/(1-p)
+    where kept, 0 where dropped)."""
+    keep = 1.0 - p
+    return torch.rand_like(x).lt_(keep).mul_(1.0 / keep)
+
+
 def mc_dropout(x: torch.Tensor, p: float) -> torch.Tensor:
     """Inverted dropout from uniform draws: nn.Dropout's maths, about twice as fast on a CPU
-    (torch's bernoulli_ dominates a small critic's forward pass). The mask is built in place
-    as floats (1/(1-p) where kept, 0 where dropped)."""
-    keep = 1.0 - p
-    return x * torch.rand_like(x).lt_(keep).mul_(1.0 / keep)
+    (torch's bernoulli_ dominates a small critic's forward pass)."""
+    return x * dropout_mask(x, p)
+
+
+class Tape(NamedTuple):
+    """What a forward pass keeps for `backward`, per layer: its input (after dropout), its
+    output (after its activation) and the dropout mask applied to its input (or None)."""
+    inputs: list[torch.Tensor]
+    outputs: list[torch.Tensor]
+    masks: list[torch.Tensor | None]
+
+
+def backward(weights: list[tuple[torch.Tensor, torch.Tensor]], tape: Tape, grad: torch.Tensor, *,
+             params: bool = True,
+             input_grad: bool = False) -> tuple[list[torch.Tensor], torch.Tensor | None]:
+    """Explicit backpropagation through a ReLU stack recorded in `tape`, from the gradient with
+    respect to its last layer's pre-activation output (n, out).
+
+    Returns the parameters' gradients (weight, bias per layer, in `parameters()` order; empty
+    if not `params`) and the gradient with respect to the stack's input (if `input_grad`). Each
+    op is the one torch's autograd runs for F.linear, relu and dropout (addmm's backward: grad^T
+    x and grad W; relu's: threshold_backward), so the gradients are autograd's to the bit
+    (tests/test_agent.py). Without the graph's bookkeeping an update is ~25 % faster: with
+    networks this small the autograd engine costs about as much as the arithmetic."""
+    grads: list[torch.Tensor] = []
+    last = len(weights) - 1
+    for k in range(last, -1, -1):
+        if k < last:
+            grad = torch.ops.aten.threshold_backward(grad, tape.outputs[k], 0)
+        if params:
+            grads += [grad.sum(0), grad.t().mm(tape.inputs[k])]  # reversed below
+        if k > 0 or input_grad:
+            grad = grad.mm(weights[k][0])
+            if tape.masks[k] is not None:
+                grad = grad * tape.masks[k]
+    return grads[::-1], (grad if input_grad else None)
 
 
 class Critic(nn.Module):
@@ -72,6 +139,7 @@ class Critic(nn.Module):
                  dropout_input: bool = True):
         super().__init__()
         self.layers = _linear_stack(obs_dim + act_dim, hidden, 1)
+        self._wb = _weights(self.layers)
         self.dropout = float(dropout)
         # The paper puts dropout before every layer, the first included, which drops raw inputs
         # (the action, the SOC) at random; dropout_input=False keeps it on hidden units only.
@@ -81,20 +149,53 @@ class Critic(nn.Module):
     def set_dropout(self, active: bool) -> None:
         self.dropout_active = bool(active)
 
+    def _dropped(self, k: int) -> bool:
+        """Whether layer k's input gets dropout. The sites: in front of every hidden layer (the
+        paper's; the first drops inputs), or, without input dropout, on the output of every
+        hidden layer."""
+        if not (self.dropout_active and self.dropout > 0):
+            return False
+        if self.dropout_input:
+            return k < len(self.layers) - 1
+        return k >= 1
+
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         x = torch.cat([obs, action], dim=-1)
-        drop = self.dropout_active and self.dropout > 0
-        # Dropout sites: in front of every hidden layer (the paper's; the first drops inputs),
-        # or, without input dropout, on the output of every hidden layer.
-        first_site = 0 if self.dropout_input else 1
-        last_site = len(self.layers) - 1 if self.dropout_input else len(self.layers)
         for k, layer in enumerate(self.layers):
-            if drop and first_site <= k < last_site:
+            if self._dropped(k):
                 x = mc_dropout(x, self.dropout)
             x = F.linear(x, layer.weight, layer.bias)
             if k < len(self.layers) - 1:
                 x = torch.relu(x)
         return x.squeeze(-1)
+
+    @torch.no_grad()
+    def forward_tape(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, Tape]:
+        """forward() without autograd, keeping what `backward` needs: the same ops, and the
+        same draws from torch's generator for the dropout masks."""
+        x, tape = torch.cat([obs, action], dim=-1), Tape([], [], [])
+        last = len(self._wb) - 1
+        for k, (weight, bias) in enumerate(self._wb):
+            mask = dropout_mask(x, self.dropout) if self._dropped(k) else None
+            if mask is not None:
+                x = x * mask
+            tape.inputs.append(x)
+            tape.masks.append(mask)
+            x = F.linear(x, weight, bias)
+            if k < last:
+                x = torch.relu(x)
+            tape.outputs.append(x)
+        return x.squeeze(-1), tape
+
+    def param_grads(self, tape: Tape, grad_q: torch.Tensor) -> list[torch.Tensor]:
+        """Gradients of the parameters from the loss's gradient with respect to Q (n,)."""
+        return backward(self._wb, tape, grad_q.unsqueeze(-1))[0]
+
+    def action_grad(self, tape: Tape, grad_q: torch.Tensor, act_dim: int) -> torch.Tensor:
+        """Gradient with respect to the action input (n, act_dim), from that w.r.t. Q (n,)."""
+        grad_x = backward(self._wb, tape, grad_q.unsqueeze(-1), params=False,
+                          input_grad=True)[1]
+        return grad_x[:, grad_x.shape[1] - act_dim:]
 
 
 @torch.no_grad()

@@ -13,7 +13,14 @@ from numba import njit
 
 
 @njit(cache=True)
-def _update(tree, n_leaves, index, priority):
+def _update(tree, n_leaves, capacity, index, priority):
+    # Checked first, in the same compiled pass (numpy's checks cost five times the update):
+    # 1 = an index outside [0, capacity), 2 = a priority negative or not finite.
+    for k in range(index.size):
+        if index[k] < 0 or index[k] >= capacity:
+            return 1
+        if not (priority[k] >= 0.0 and priority[k] < np.inf):
+            return 2
     # In order, so that of duplicate indices the last value wins.
     for k in range(index.size):
         node = n_leaves + index[k]
@@ -22,13 +29,14 @@ def _update(tree, n_leaves, index, priority):
         while node >= 1:
             tree[node] = tree[2 * node] + tree[2 * node + 1]
             node //= 2
+    return 0
 
 
 @njit(cache=True)
-def _find(tree, n_leaves, values):
+def _find(tree, n_leaves, values, top):
     out = np.empty(values.size, dtype=np.int64)
     for k in range(values.size):
-        value = values[k]
+        value = min(max(values[k], 0.0), top)
         node = 1
         while node < n_leaves:
             left = 2 * node
@@ -63,18 +71,17 @@ class SumTree:
         index = np.atleast_1d(np.asarray(index, dtype=np.int64))
         priority = np.ascontiguousarray(
             np.broadcast_to(np.asarray(priority, dtype=np.float64), index.shape))
-        if index.size == 0:
-            return
-        if index.min() < 0 or index.max() >= self.capacity:
+        error = _update(self._tree, self._leaves, self.capacity, index, priority)
+        if error == 1:
             raise IndexError(f"index outside [0, {self.capacity})")
-        if not np.all(np.isfinite(priority)) or np.any(priority < 0):
+        if error == 2:
             raise ValueError("priorities must be finite and >= 0")
-        _update(self._tree, self._leaves, index, priority)
 
     def find(self, value) -> np.ndarray:
         """Leaf index whose cumulative-priority interval holds each value in [0, total)."""
         value = np.array(value, dtype=np.float64, ndmin=1)
-        if self.total <= 0:
+        total = self._tree[1]
+        if total <= 0:
             raise ValueError("cannot sample from a tree whose priorities are all 0")
-        value = np.clip(value, 0.0, np.nextafter(self.total, 0.0))
-        return _find(self._tree, self._leaves, value)
+        # values clipped into [0, total) in the compiled loop
+        return _find(self._tree, self._leaves, value, np.nextafter(total, 0.0))
