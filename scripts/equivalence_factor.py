@@ -32,7 +32,14 @@ def main() -> None:
     parser.add_argument("--feedback", default="5,20,50")
     parser.add_argument("--s0", default="auto,fit,final")
     parser.add_argument("--refs", default=None)
+    parser.add_argument("--ref-below-start", default="0",
+                        help="SOC targets below the start: numbers, or 'halfstop' (half the SOC "
+                             "the training cycle's last stop returns under the rule, "
+                             "scripts/final_stop_regen.py); the greedy policy and the fit of s0 "
+                             "both use start - this")
     args = parser.parse_args()
+
+    from final_stop_regen import final_deceleration_start
 
     from hev_rl.optimal import optimal
     from hev_rl.optimal.ecms import bisect_equivalence, final_soc, greedy_pass
@@ -40,7 +47,14 @@ def main() -> None:
     from hev_rl.reward import fit_equivalence_factor
     from hev_rl.sim import physics as P
     from hev_rl.sim.run import result_from_traces
-    from hev_rl.simulate import resolve_cycle, resolve_vehicle
+    from hev_rl.simulate import resolve_cycle, resolve_vehicle, simulate
+
+    def below_start(option: str, veh, train_cycle: str) -> float:
+        if option != "halfstop":
+            return float(option)
+        run = simulate(veh, train_cycle, "rule", init_soc="cs")
+        soc, k = run.trace("soc"), final_deceleration_start(run.cycle_mps)
+        return 0.5 * float(soc[-1] - soc[k])
 
     refs = pd.read_csv(args.refs) if args.refs else None
     cycles = args.cycles.split(",")
@@ -58,33 +72,36 @@ def main() -> None:
                 dp_kwh[cycle] = float(hit.soc_corrected_fuel_kwh.iloc[0])
             else:
                 dp_kwh[cycle] = optimal(veh, resolve_cycle(cycle), "dp", "cs").soc_corrected_fuel_kwh
-        for k in (float(x) for x in args.feedback.split(",")):
+        for k, below in ((float(x), b) for x in args.feedback.split(",")
+                         for b in args.ref_below_start.split(",")):
             settings = default_settings(ecms_soc_feedback=k)
             train = make_problem(veh, resolve_cycle(cycles[0]), "cs", settings)
-            sustain = np.full(len(train.cycle), train.init_soc)
+            ref = train.init_soc - below_start(below, veh, cycles[0])
+            sustain = np.full(len(train.cycle), ref)
             for rule in rules:
                 if rule == "auto":
                     s0 = 1.0 / veh.fc_peak_eff
                 elif rule == "fit":
-                    s0 = fit_equivalence_factor(veh, train.cycle, train.init_soc, train.init_soc, k)
+                    s0 = fit_equivalence_factor(veh, train.cycle, train.init_soc, ref, k)
                 else:
                     s0 = bisect_equivalence(train, sustain, final_soc, train.init_soc,
                                             settings.ecms_s_low, settings.ecms_s_high)[0]
                 for cycle in cycles:
                     cyc = resolve_cycle(cycle)
                     problem = make_problem(veh, cyc, "cs", settings)
-                    traces, _ = greedy_pass(problem, s0, np.full(len(cyc), problem.init_soc))
+                    traces, _ = greedy_pass(problem, s0, np.full(len(cyc), ref))
                     res = result_from_traces(veh, cyc, "greedy", traces[None])
                     rows.append({"vehicle": name, "cycle": cycle, "s0_rule": rule, "s0": s0,
-                                 "k": k,
+                                 "k": k, "ref_below_start": below,
                                  "share_of_dp_pct": 100 * dp_kwh[cycle] / res.soc_corrected_fuel_kwh,
                                  "d_soc": float(traces[-1, P.SOC] - traces[0, P.SOC]),
                                  "max_miss_mps": res.max_speed_miss_mps})
     frame = pd.DataFrame(rows)
     with pd.option_context("display.width", 200, "display.max_rows", 500):
         print(frame.round(4).to_string(index=False))
-        print("\nper s0 rule and k: worst share of DP, largest |end SOC - start|")
-        print(frame.groupby(["s0_rule", "k"]).agg(worst_share_pct=("share_of_dp_pct", "min"),
+        print("\nper s0 rule, k and target below the start: worst share of DP, largest "
+              "|end SOC - start|")
+        print(frame.groupby(["s0_rule", "k", "ref_below_start"]).agg(worst_share_pct=("share_of_dp_pct", "min"),
                                      median_share_pct=("share_of_dp_pct", "median"),
                                      max_abs_d_soc=("d_soc", lambda d: d.abs().max()))
               .round(3).to_string())
