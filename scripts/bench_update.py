@@ -32,10 +32,9 @@ def main() -> None:
 
     from hev_rl.agent.ddpg import DDPG
     from hev_rl.agent.replay import Batch
-    from hev_rl.config import compose
+    from hev_rl.config import compose, vehicle_from_config
     from hev_rl.env import PowerSplitEnv
     from hev_rl.sim.cycle import cycle_from_config
-    from hev_rl.sim.vehicle import vehicle_from_config
 
     overrides = [] if args.experiment == "default" else [f"experiment={args.experiment}"]
     cfg = compose("train", overrides)
@@ -54,17 +53,21 @@ def main() -> None:
                      np.arange(n))
 
     batches = [batch() for _ in range(args.updates)]
-    agents = {}
+    agents, rng_states = {}, {}
     for explicit in (True, False):
         torch.manual_seed(0)
         agents[explicit] = DDPG(obs_dim, 1, cfg.agent, explicit_gradients=explicit)
+        rng_states[explicit] = torch.get_rng_state()
     times: dict[bool, list[float]] = {True: [], False: []}
     for _ in range(args.repeats):
         for explicit, agent in agents.items():
+            # each agent draws its dropout masks from its own continuation of the generator
+            torch.set_rng_state(rng_states[explicit])
             start = time.perf_counter()
             for b in batches:
                 agent.update(b)
             times[explicit].append((time.perf_counter() - start) / len(batches))
+            rng_states[explicit] = torch.get_rng_state()
     same = all(torch.equal(getattr(agents[True], opt).flat, getattr(agents[False], opt).flat)
                for opt in ("actor_opt", "critic_opt"))
     explicit_ms, autograd_ms = min(times[True]) * 1e3, min(times[False]) * 1e3

@@ -45,10 +45,11 @@ def polyak_update(online: list[torch.Tensor], target: list[torch.Tensor], tau: f
 
 class DDPG:
     def __init__(self, obs_dim: int, act_dim: int, cfg: Any, explicit_gradients: bool = True):
-        """`explicit_gradients`: one critic without actor search or smoothing (every preset)
-        takes its gradients from the networks' explicit backward (hev_rl/agent/networks.py),
-        autograd's to the bit and ~25 % faster; False, or the other options, use autograd (the
-        reference the explicit path is tested against)."""
+        """`explicit_gradients`: one critic without actor search (every preset) takes its
+        gradients from the networks' explicit backward (hev_rl/agent/networks.py), autograd's
+        to the bit and ~25 % faster (scripts/bench_update.py), in every update whose smoothing
+        spread is 0. False, twin critics, the search or a smoothing spread above 0 use autograd
+        (the reference the explicit path is tested against)."""
         self.gamma = float(cfg.gamma)
         self.tau = float(cfg.tau)
         self.reward_scale = float(cfg.reward_scale)
