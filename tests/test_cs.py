@@ -228,7 +228,7 @@ def test_an_engine_off_actor_still_explores_engine_on_across_the_cycle(tmp_path,
 
     monkeypatch.setattr(DDPG, "act", lambda self, obs: np.full((1, 1), -1.0))
     # The actor stays where it is: what is tested is what the loop does around it.
-    monkeypatch.setattr(DDPG, "update", lambda self, batch: {"td_error": np.ones(len(batch.index))})
+    monkeypatch.setattr(DDPG, "update", lambda self, batch, progress=0.0: {"td_error": np.ones(len(batch.index))})
     chosen: list[float] = []   # the training loop's actions (evaluation steps also call step)
     taken: list[tuple[int, float]] = []
     explore, step = training.exploration_action, _Runs.step
