@@ -142,6 +142,44 @@ def engine_share(u: np.ndarray, a_max: float, action_map: str) -> np.ndarray:
     return a_max * np.maximum(u, 0.0)
 
 
+def ramp_ahead_floor_kw(time_s: np.ndarray, demand_kw: np.ndarray, motor_kw: float,
+                        fc_ramp_kw_per_s: float, ahead_s: float, energy_kwh: float = np.inf,
+                        motor_eff: float = 1.0, aux_kw: float = 0.0) -> float:
+    """The shield's look-ahead floor for the step about to be taken (sample 0 of the arrays,
+    which run from that step on): the least engine output from which the engine's ramp limit
+    (`fc_ramp_kw_per_s`) still lets it give, at every sample j within `ahead_s` after it, what
+    the motor cannot:
+
+        floor = max(0, max over t_j - t_0 <= ahead_s of demand_kw[j] - motor_j
+                       - fc_ramp_kw_per_s (t_j - t_0))
+
+    motor_j is `motor_kw`, or less where the battery's deliverable charge above min_soc
+    (`energy_kwh`) runs out: each step before j is taken to drive on the motor as far as it can
+    (battery output = motor output / `motor_eff` + `aux_kw`), regeneration left out.
+
+    Why: an engine left off (or turned down) until the motor runs short starts from where it is
+    under its ramp limit (fc_max_kw / fc_sec_to_peak_pwr per second) and the car falls behind:
+    before a hard acceleration, and where the battery reaches min_soc. Read from the trace ahead,
+    as a navigation system gives it, the engine can be ready in time, at the least output that
+    keeps up."""
+    floor = 0.0
+    left_kwh = float(energy_kwh)
+    t0 = float(time_s[0])
+    for j in range(len(time_s)):
+        lead_s = float(time_s[j]) - t0
+        if lead_s > ahead_s + 1e-9:
+            break
+        dt_s = float(time_s[j] - time_s[j - 1]) if j > 0 else 1.0
+        # What the battery can still give the motor in step j: FASTSim bounds the battery's
+        # output by the charge left (ess_cap_dischg).
+        battery_kw = max(left_kwh * 3.6e3 / dt_s - aux_kw, 0.0)
+        motor_j = min(motor_kw, battery_kw * motor_eff)
+        demand_j = float(demand_kw[j])
+        floor = max(floor, demand_j - motor_j - fc_ramp_kw_per_s * lead_s)
+        left_kwh -= (min(max(demand_j, 0.0), motor_j) / motor_eff + aux_kw) * dt_s / 3.6e3
+    return max(floor, 0.0)
+
+
 def engine_kw_share(u: np.ndarray, fc_max_kw: float, demand_kw: np.ndarray,
                     a_max: float) -> np.ndarray:
     """The engine_kw map: u <= 0 is engine off, u > 0 asks the engine for u x fc_max_kw, applied
@@ -182,6 +220,17 @@ class _Runs:
             if not float(self.cfg[key]) > 0:
                 raise HevRlError(f"env.{key}={self.cfg[key]}: must be > 0")
         self.mode = shield_mode(self.cfg["shield"])
+        ahead_s = self.cfg["shield_ahead_s"]
+        if isinstance(ahead_s, bool) or not isinstance(ahead_s, (int, float)) or ahead_s < 0:
+            raise HevRlError(f"env.shield_ahead_s={ahead_s!r}: must be a number of seconds >= 0")
+        if ahead_s > 0 and self.mode < P.SHIELD_FILL:
+            raise HevRlError(f"env.shield_ahead_s={ahead_s}: a shield rule, needs env.shield "
+                             f"fill or hold (not {self.cfg['shield']})")
+        self.ahead_s = float(ahead_s)
+        # What the motor can give at most (its rating, within what the battery can give after
+        # the aux load): the look-ahead floor asks the engine for the rest.
+        self.motor_kw = min(veh.mc_max_kw, float(P.safe_drive_kw(
+            veh.kernel, max(veh.ess_max_kw - veh.aux_in_kw, 0.0))))
         self.obs = ObservationSpec.from_config(self.cfg)
         if self.obs.soc == "trip" and not self.reward.trip:
             raise HevRlError("env.soc_observation=trip is the SOC around the trip reference: it "
@@ -208,9 +257,21 @@ class _Runs:
         self.index = np.zeros(n_runs, dtype=np.int64)
         self.traces: list[np.ndarray] = [np.empty((len(cycle), P.N_SIGNALS))] * n_runs
 
+    def ahead_floor_kw(self, b: int) -> float:
+        """The shield's look-ahead floor of run b's next step (kW; `ramp_ahead_floor_kw`), from
+        the trace ahead and the battery's charge now."""
+        cyc, i = self.cycles[b], int(self.index[b]) + 1
+        end = int(np.searchsorted(cyc.time_s, cyc.time_s[i] + self.ahead_s, side="right"))
+        veh = self.veh
+        energy_kwh = max(self.traces[b][i - 1][P.ESS_KWH] - veh.min_soc * veh.ess_max_kwh,
+                         0.0) * veh.kernel.ess_eff_sqrt
+        return ramp_ahead_floor_kw(cyc.time_s[i:end], self.demand_kw[b][i:end], self.motor_kw,
+                                   veh.fc_max_kw / veh.kernel.fc_sec_to_peak_pwr, self.ahead_s,
+                                   energy_kwh, veh.mc_peak_eff, veh.aux_in_kw)
+
     def _demand(self, cyc: Cycle) -> np.ndarray:
         """Cycle power per step (kW), if observed: a property of the trace and the vehicle."""
-        if not (self.obs.demand or self.cfg["action_map"] == "engine_kw"):
+        if not (self.obs.demand or self.cfg["action_map"] == "engine_kw" or self.ahead_s):
             return np.zeros(0)
         demand = np.empty(len(cyc))
         P.cycle_demand_kw(self.veh.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
@@ -297,6 +358,15 @@ class _Runs:
             share = engine_kw_share(u, self.veh.fc_max_kw, demand, float(self.cfg["a_max"]))
         else:
             share = engine_share(u, float(self.cfg["a_max"]), self.cfg["action_map"])
+        if self.ahead_s:
+            # The look-ahead floor as a share of the step's cycle power (above a_max where the
+            # engine must run ahead of a demand still below it: the motor then charges).
+            for b in range(n):
+                i = int(self.index[b]) + 1
+                demand_kw = self.demand_kw[b][i]
+                floor_kw = self.ahead_floor_kw(b) if demand_kw > 1e-9 else 0.0
+                if floor_kw > 0:
+                    share[b] = max(share[b], floor_kw / demand_kw)
         dt, mps, sin_s, cos_s = (np.empty(n) for _ in range(4))
         prev = np.empty((n, P.N_SIGNALS))
         for b in range(n):

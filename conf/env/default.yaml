@@ -51,3 +51,10 @@ observe_trip: false
 # The agent's share is applied unchanged wherever it keeps the trace. The reward still prices the
 # shield's fuel, but a missed trace can no longer be traded for energy. none is the paper's set-up.
 shield: hold
+# The shield's look-ahead (s; 0 = off, needs shield fill or hold): the engine is kept at or above
+# the least output from which its ramp limit (fc_max_kw / fc_sec_to_peak_pwr per second) still
+# covers, at every sample in the next shield_ahead_s seconds of the trace, what the motor cannot
+# (hev_rl.env.ramp_ahead_floor_kw). Read from the trace ahead, as a navigation system gives it:
+# an engine left off until the motor runs short starts from 0 and the car falls behind, which
+# the hold's 30 s at max_fc_eff_kw or more only partly prevents, at a cost in fuel.
+shield_ahead_s: 0
