@@ -227,6 +227,8 @@ class _Runs:
             raise HevRlError(f"env.shield_ahead_s={ahead_s}: a shield rule, needs env.shield "
                              f"fill or hold (not {self.cfg['shield']})")
         self.ahead_s = float(ahead_s)
+        self.engine_min_kw = self._engine_min_kw(veh, self.cfg["engine_min_eff_share"],
+                                                 self.cfg["action_map"])
         # What the motor can give at most (its rating, within what the battery can give after
         # the aux load): the look-ahead floor asks the engine for the rest.
         self.motor_kw = min(veh.mc_max_kw, float(P.safe_drive_kw(
@@ -256,6 +258,22 @@ class _Runs:
         self.share_driven: list[np.ndarray] = [self.cycle_share_driven] * n_runs
         self.index = np.zeros(n_runs, dtype=np.int64)
         self.traces: list[np.ndarray] = [np.empty((len(cycle), P.N_SIGNALS))] * n_runs
+
+    @staticmethod
+    def _engine_min_kw(veh: Vehicle, eff_share: object, action_map: str) -> float:
+        """The least engine output the engine_kw map gives: the lowest at which the engine runs
+        at `eff_share` x its peak efficiency or better (0: no deadband)."""
+        if isinstance(eff_share, bool) or not isinstance(eff_share, (int, float)) or \
+                not 0 <= eff_share < 1:
+            raise HevRlError(f"env.engine_min_eff_share={eff_share!r}: must be a number in "
+                             f"[0, 1)")
+        if not eff_share:
+            return 0.0
+        if action_map != "engine_kw":
+            raise HevRlError(f"env.engine_min_eff_share={eff_share}: applies to "
+                             f"env.action_map=engine_kw (not {action_map})")
+        good = np.flatnonzero(veh.fc_eff_array >= eff_share * veh.fc_peak_eff)
+        return float(veh.fc_kw_out_array[good[0]]) if good.size else 0.0
 
     def ahead_floor_kw(self, b: int) -> float:
         """The shield's look-ahead floor of run b's next step (kW; `ramp_ahead_floor_kw`), from
@@ -356,6 +374,10 @@ class _Runs:
         if self.cfg["action_map"] == "engine_kw":
             demand = np.array([self.demand_kw[b][self.index[b] + 1] for b in range(n)])
             share = engine_kw_share(u, self.veh.fc_max_kw, demand, float(self.cfg["a_max"]))
+            if self.engine_min_kw:
+                # Engine off where it would give less than its least useful output (the share
+                # is capped at the demand, so a small demand gives a sliver whatever u asks).
+                share = np.where(share * demand < self.engine_min_kw, 0.0, share)
         else:
             share = engine_share(u, float(self.cfg["a_max"]), self.cfg["action_map"])
         if self.ahead_s:

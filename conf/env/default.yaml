@@ -58,3 +58,12 @@ shield: hold
 # an engine left off until the motor runs short starts from 0 and the car falls behind, which
 # the hold's 30 s at max_fc_eff_kw or more only partly prevents, at a cost in fuel.
 shield_ahead_s: 0
+# engine_kw map only: no engine power where the engine would give less than the least output at
+# which it runs at this share of its peak efficiency or better (0 = off). The map caps the
+# engine at the step's cycle power, so a step asking for a fraction of a kW gets it from the
+# engine at 10-20 % efficiency whatever u asks (the Volt's 0.001-0.12 kW slivers on 4 x
+# WLTP-C3 from full, 0.0009 kWh where DP burns none). Below half the peak efficiency an engine
+# kWh costs 2 / fc_peak_eff of fuel, more than the equivalent-fuel reward's price of a battery
+# kWh (experiment=trip: 0.86 / fc_peak_eff plus its feedback) anywhere near the SOC reference,
+# so the deadband takes away only splits the reward itself rates worse than the battery.
+engine_min_eff_share: 0.0
