@@ -88,3 +88,56 @@ def test_look_ahead_keeps_the_trace_where_the_battery_runs_out():
 def test_bad_look_ahead(env_cfg, message):
     with pytest.raises(HevRlError, match=message):
         PowerSplitEnv("prius", "udds", env_cfg=env_cfg)
+
+
+# The engine_kw map's deadband (env.engine_min_eff_share): the engine gives nothing rather than
+# a sliver below its least useful output.
+
+@pytest.mark.parametrize("vehicle", ["prius", "volt", "i3"])
+def test_engine_min_kw_is_where_the_engine_map_reaches_the_efficiency_share(vehicle):
+    env = PowerSplitEnv(vehicle, "udds", env_cfg={"action_map": "engine_kw",
+                                                  "engine_min_eff_share": 0.5})
+    veh, min_kw = env.vehicle, env.runs.engine_min_kw
+    k = int(np.flatnonzero(veh.fc_kw_out_array == min_kw)[0])
+    assert veh.fc_eff_array[k] >= 0.5 * veh.fc_peak_eff
+    assert np.all(veh.fc_eff_array[:k] < 0.5 * veh.fc_peak_eff)
+
+
+def _constant_u_run(vehicle: str, cycle: str, u: float, cfg: dict) -> np.ndarray:
+    env = PowerSplitEnv(vehicle, cycle, env_cfg=dict(cfg, action_map="engine_kw"))
+    env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, _, done, _ = env.step(np.array([u]))
+    return env.traces
+
+
+def test_deadband_turns_off_only_the_slivers():
+    # u = 0.3 asks the Volt for 22.5 kW, capped at the step's cycle power: at low demand the
+    # engine gives a sliver, which the deadband turns into engine-off.
+    plain = _constant_u_run("volt", "udds", 0.3, {"shield": "fill"})
+    banded = _constant_u_run("volt", "udds", 0.3, {"shield": "fill",
+                                                   "engine_min_eff_share": 0.5})
+    min_kw = PowerSplitEnv("volt", "udds", env_cfg={"action_map": "engine_kw",
+                                                    "engine_min_eff_share": 0.5}
+                           ).runs.engine_min_kw
+    changed = np.flatnonzero(np.any(plain != banded, axis=1))
+    assert changed.size, "no sliver on UDDS: nothing is tested"
+    k = int(changed[0])
+    assert 0 < plain[k, P.FC_KW_OUT] < min_kw and banded[k, P.FC_KW_OUT] == 0
+    # Wherever the engine runs under the deadband, it gives at least its least useful output
+    # (or what the shield had to add).
+    on = banded[1:, P.FC_KW_OUT] > 0
+    assert np.all((banded[1:, P.FC_KW_OUT][on] >= min_kw - 1e-9)
+                  | (banded[1:, P.FC_FORCED_ON][on] > 0.5))
+
+
+@pytest.mark.parametrize(("env_cfg", "message"), [
+    ({"action_map": "engine_kw", "engine_min_eff_share": 1.0},
+     r"env.engine_min_eff_share=1.0: must be a number in \[0, 1\)"),
+    ({"action_map": "deadband", "engine_min_eff_share": 0.5},
+     r"applies to env.action_map=engine_kw \(not deadband\)"),
+])
+def test_bad_deadband(env_cfg, message):
+    with pytest.raises(HevRlError, match=message):
+        PowerSplitEnv("prius", "udds", env_cfg=env_cfg)

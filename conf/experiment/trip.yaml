@@ -25,12 +25,33 @@ env:
   soc_observation: trip
   # The share of the trip still ahead, as a navigation system gives it.
   observe_trip: true
-  # As experiment=cs: the step's cycle power, the ramps' state and the shield's hold.
+  # As experiment=cs: the step's cycle power, the ramps' state and the shield's flag (with fill:
+  # the share of min_fc_time_on since the shield last had to raise the engine).
   observe_demand: true
   observe_powertrain: true
   observe_shield: true
   # The engine's power, not its share of the demand: its efficiency is a function of its power.
   action_map: engine_kw
+  # Engine off below the output where it reaches 0.7 x its peak efficiency (Prius 1.06 kW, Volt
+  # 1.8 at 0.5, i3 0.38): the map caps the engine at the step's demand, so at a small demand any
+  # u > 0 gave a sliver at 10-25 % efficiency (Volt 0.001-0.12 kW, i3 0.28-0.32 kW on 4 x WLTP-C3
+  # from full, 0.0009-0.0019 kWh where DP burns none). DP's own solutions burn at most 0.005 kWh
+  # below it on the benchmark's trips (Prius mixed; 0.8 would take 0.3-1.2 kWh of DP's fuel
+  # there): scripts/check_engine_deadband.py, scripts/results/check_engine_deadband.txt.
+  engine_min_eff_share: 0.7
+  # The shield: fill (the engine gives what the motor cannot) and the look-ahead floor (the
+  # engine starts early enough, for its ramp limit, for what the motor and the battery's charge
+  # cannot give in the next 6 s: fc_sec_to_peak_pwr, the time it takes from 0 to full), instead
+  # of the hold (a shield-started engine kept on 30 s at max_fc_eff_kw or more). Why, measured on
+  # trained policies (scripts/check_trip_shield.py, docs/trips.md): the hold's forced running
+  # was the whole of the Volt's 0.546 kWh and the i3's 0.064 on the mixed trip (DP: 0.027,
+  # 0.006, which fill gives); fill alone let the Prius fall 0.72 m/s behind on US06 and where
+  # the battery reaches min_soc near the trip's end; the look-ahead keeps both (Prius seed 1:
+  # 4 x WLTP-C3 miss 0.22 -> 0.00 m/s, mixed 0.56 -> 0.39, DP's) at less fuel than the hold.
+  # The min on-time is a calibration of FASTSim's rule, not a limit of the engine, and DP's
+  # optimum (the benchmark) does not keep it either.
+  shield: fill
+  shield_ahead_s: 6
 
 reward:
   soc_ref: trip
