@@ -32,10 +32,10 @@ env:
   observe_shield: true
   # The engine's power, not its share of the demand: its efficiency is a function of its power.
   action_map: engine_kw
-  # Engine off below the output where it reaches 0.7 x its peak efficiency (Prius 1.06 kW, Volt
-  # 1.8 at 0.5, i3 0.38): the map caps the engine at the step's demand, so at a small demand any
-  # u > 0 gave a sliver at 10-25 % efficiency (Volt 0.001-0.12 kW, i3 0.28-0.32 kW on 4 x WLTP-C3
-  # from full, 0.0009-0.0019 kWh where DP burns none). DP's own solutions burn at most 0.005 kWh
+  # Engine off below the output where it reaches 0.7 x its peak efficiency (Prius 1.07 kW, Volt
+  # 4.1, C-Max 1.6, i3 0.38, Sonata 1.7): the map caps the engine at the step's demand, so at a
+  # small demand any u > 0 gave a sliver at 10-25 % efficiency (Volt 0.001-0.12 kW, i3 0.28-0.32
+  # kW on 4 x WLTP-C3 from full, 0.0009-0.0019 kWh where DP burns none). DP's own solutions burn at most 0.005 kWh
   # below it on the benchmark's trips (Prius mixed; 0.8 would take 0.3-1.2 kWh of DP's fuel
   # there): scripts/check_engine_deadband.py, scripts/results/check_engine_deadband.txt.
   engine_min_eff_share: 0.7
