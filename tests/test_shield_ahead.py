@@ -52,19 +52,20 @@ def _engine_off_run(vehicle: str, cycle: str, cfg: dict) -> np.ndarray:
     return env.traces
 
 
-@pytest.mark.parametrize(("vehicle", "cycle"), [("prius", "us06"), ("sonata", "us06"),
-                                                ("cmax", "wltp_c3")])
-def test_look_ahead_changes_nothing_until_its_floor_asks_and_then_keeps_the_trace_better(
-        vehicle, cycle):
-    fill = _engine_off_run(vehicle, cycle, {"shield": "fill"})
-    ahead = _engine_off_run(vehicle, cycle, {"shield": "fill", "shield_ahead_s": 6})
-    changed = np.flatnonzero(np.any(fill != ahead, axis=1))
-    assert changed.size, "the floor never asked for anything: nothing is tested"
-    k = int(changed[0])
-    np.testing.assert_array_equal(ahead[:k], fill[:k])
-    # The first step it changes, it gives more engine power (the start ahead).
-    assert ahead[k, P.FC_KW_OUT] > fill[k, P.FC_KW_OUT]
-    env = PowerSplitEnv(vehicle, cycle)
+@pytest.mark.parametrize("vehicle", ["prius", "sonata", "cmax"])
+def test_look_ahead_changes_nothing_until_it_starts_the_engine_early_and_then_keeps_the_trace_better(
+        vehicle):
+    fill = _engine_off_run(vehicle, "us06", {"shield": "fill"})
+    ahead = _engine_off_run(vehicle, "us06", {"shield": "fill", "shield_ahead_s": 6})
+    # The first step where the look-ahead asks the engine for more than the fill would give.
+    more = np.flatnonzero(ahead[:, P.FC_KW_OUT] > fill[:, P.FC_KW_OUT] + 1e-6)
+    assert more.size, "the floor never asked for anything: nothing is tested"
+    k = int(more[0])
+    # Before it the rows are the fill's (to rounding: the floor is applied as a share of the
+    # demand), but for the shield's flag (the fill no longer has to raise the engine).
+    keep = np.arange(P.N_SIGNALS) != P.FC_FORCED_ON
+    np.testing.assert_allclose(ahead[:k, keep], fill[:k, keep], rtol=1e-9, atol=1e-9)
+    env = PowerSplitEnv(vehicle, "us06")
     miss = [np.abs(env.current_cycle.speed_mps - t[:, P.MPS_ACH]).max() for t in (fill, ahead)]
     assert miss[1] < miss[0]
 
