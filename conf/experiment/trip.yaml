@@ -25,8 +25,9 @@ env:
   soc_observation: trip
   # The share of the trip still ahead, as a navigation system gives it.
   observe_trip: true
-  # As experiment=cs: the step's cycle power, the ramps' state and the shield's flag (with fill:
-  # the share of min_fc_time_on since the shield last had to raise the engine).
+  # As experiment=cs: the step's cycle power, the ramps' state and the shield's feature (with
+  # fill, which holds nothing, it is non-zero only in the steps where the shield had to raise the
+  # engine; kept as measured, the networks' input unchanged).
   observe_demand: true
   observe_powertrain: true
   observe_shield: true
