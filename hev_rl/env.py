@@ -258,6 +258,9 @@ class _Runs:
         self.share_driven: list[np.ndarray] = [self.cycle_share_driven] * n_runs
         self.index = np.zeros(n_runs, dtype=np.int64)
         self.traces: list[np.ndarray] = [np.empty((len(cycle), P.N_SIGNALS))] * n_runs
+        # Where each run's trip reference starts: its start SOC, or (training, with
+        # train.trip_ref_spread) off it, so that the policy meets SOCs off the line.
+        self.trip_ref_start = np.full(n_runs, np.nan)
 
     @staticmethod
     def _engine_min_kw(veh: Vehicle, eff_share: object, action_map: str) -> float:
@@ -302,9 +305,10 @@ class _Runs:
         return self.cycle_share_driven if cyc is self.cycle else share_driven(cyc)
 
     def trip_reference(self, b: int, i: int) -> float:
-        """The reward's trip SOC reference of run b at sample i: from the run's start SOC down
-        to the trip's end SOC, linear in distance (`hev_rl.reward.trip_soc_reference`)."""
-        return float(trip_soc_reference(self.traces[b][0, P.SOC], self.reward.trip_end_soc,
+        """The reward's trip SOC reference of run b at sample i: from the run's start SOC (or
+        the offset start `reset_run` was given) down to the trip's end SOC, linear in distance
+        (`hev_rl.reward.trip_soc_reference`)."""
+        return float(trip_soc_reference(self.trip_ref_start[b], self.reward.trip_end_soc,
                                         self.share_driven[b][i]))
 
     def _init_soc(self, cycle: Cycle) -> float:
@@ -315,11 +319,15 @@ class _Runs:
             return cs_start_soc(self.veh, float(self.cfg["cs_soc_margin"]))
         return check_init_soc(self.veh, value)
 
-    def reset_run(self, b: int, rng: np.random.Generator, init_soc: float | None = None) -> None:
+    def reset_run(self, b: int, rng: np.random.Generator, init_soc: float | None = None,
+                  trip_ref_offset: float = 0.0) -> None:
         """Start run b on the cycle (or a generated variant) from `init_soc` (default: the
-        configured start)."""
+        configured start); its trip reference, if any, starts `trip_ref_offset` from that SOC
+        (clipped to the SOC window)."""
         cyc = self.cycle_sampler(rng) if self.cycle_sampler else self.cycle
         soc = self.init_soc if init_soc is None else check_init_soc(self.veh, init_soc)
+        self.trip_ref_start[b] = min(max(soc + float(trip_ref_offset), self.veh.min_soc),
+                                     self.veh.max_soc)
         self.demand_kw[b] = self.cycle_demand_kw if cyc is self.cycle else self._demand(cyc)
         self.share_driven[b] = self._share_driven(cyc)
         self.cycles[b] = cyc
@@ -456,8 +464,11 @@ class PowerSplitEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        # options={"init_soc": x} starts this episode at SOC x (training from a band of starts).
-        self.runs.reset_run(0, self.np_random, (options or {}).get("init_soc"))
+        # options={"init_soc": x} starts this episode at SOC x (training from a band of starts);
+        # {"trip_ref_offset": d} starts the trip reference d from it (training off the line).
+        options = options or {}
+        self.runs.reset_run(0, self.np_random, options.get("init_soc"),
+                            options.get("trip_ref_offset", 0.0))
         self._started = True
         return self.runs.observe(0), {"cycle": self.current_cycle.name}
 

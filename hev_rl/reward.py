@@ -26,6 +26,14 @@ equivalent_fuel (conf/reward/equivalent_fuel.yaml): the cost ECMS minimises, wit
   trip_end_soc_margin at the trip's end (`trip_soc_reference`), the line ECMS follows on a
   depleting trip (hev_rl/optimal/ecms.py); with it the battery is spread over the whole trip
   instead of being emptied first. The caller passes the reference of each step's start.
+
+  soc_ref_kinetic (a share, 0 = off): the reference is lowered by that share of the vehicle's
+  kinetic energy at the step's start, in SOC (`kinetic_soc`), the room the next stop's
+  regeneration will fill: a sustaining policy then arrives at a stop from high speed below its
+  target by about what braking returns, instead of at it (NEDC's last stop, from 120 km/h,
+  returns up to +0.025 SOC to a policy that held the target before it,
+  scripts/final_stop_regen.py). The rule-based strategy keeps a speed-dependent regen buffer for
+  the same reason. It reads only the present speed, so the reward stays causal.
 """
 
 from __future__ import annotations
@@ -50,10 +58,17 @@ REWARD_KEYS = {
     "paper": ("a1", "a2", "a3", "soc_ref", "beta", "speed_tol_mps", "a2_per_mps"),
     "equivalent_fuel": ("a1", "equivalence_factor", "soc_feedback", "soc_ref", "a2",
                         "speed_tol_mps", "a2_per_mps", "trip_end_soc_margin",
-                        "equivalence_factor_scale"),
+                        "equivalence_factor_scale", "soc_ref_kinetic"),
 }
 # soc_ref values resolved per vehicle (a number is taken as it is).
 SOC_REFS = ("cs", "trip")
+
+
+def kinetic_soc(veh: Vehicle, speed_mps: np.ndarray | float, share: float) -> np.ndarray:
+    """`share` of the vehicle's kinetic energy at `speed_mps`, in SOC (of ess_max_kwh): what
+    soc_ref_kinetic lowers the SOC reference by."""
+    kinetic_kwh = 0.5 * veh.veh_kg * np.square(speed_mps) / 3.6e6
+    return share * kinetic_kwh / max(veh.ess_max_kwh, 1e-9)
 
 
 def trip_soc_reference(start_soc: float | np.ndarray, end_soc: float,
@@ -93,6 +108,8 @@ class Reward:
     # at trip_end_soc; coeffs["soc_ref"] is then unused.
     trip: bool = False
     trip_end_soc: float = float("nan")
+    # soc_ref_kinetic's SOC per (m/s)^2 of the speed at the step's start (`kinetic_soc` at 1 m/s).
+    kinetic_soc_per_mps2: float = 0.0
 
     def __call__(self, prev: np.ndarray, rows: np.ndarray, cycle_mps: np.ndarray,
                  dt_s: np.ndarray, soc_ref: np.ndarray | None = None) -> np.ndarray:
@@ -105,13 +122,15 @@ class Reward:
             drawn_kw = rows[:, P.FC_KW_IN] + rows[:, P.ESS_KW_OUT]
             low_soc = (c["soc_ref"] - rows[:, P.SOC]) > c["beta"]
             return -c["a1"] * drawn_kw * dt_s - c["a3"] * low_soc - penalty
-        s = self.equivalence(prev[:, P.SOC], soc_ref)
+        s = self.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH])
         equivalent_kw = rows[:, P.FC_KW_IN] + s * rows[:, P.ESS_KW_OUT]
         return -c["a1"] * equivalent_kw * dt_s - penalty
 
-    def equivalence(self, soc: np.ndarray, soc_ref: np.ndarray | None = None) -> np.ndarray:
+    def equivalence(self, soc: np.ndarray, soc_ref: np.ndarray | None = None,
+                    speed_mps: np.ndarray | float = 0.0) -> np.ndarray:
         """The equivalent-fuel reward's s at a SOC (kW fuel per kW battery output); `soc_ref`
-        is the trip reference there (soc_ref "trip", which needs it)."""
+        is the trip reference there (soc_ref "trip", which needs it), `speed_mps` the speed
+        there (soc_ref_kinetic lowers the reference by a share of its kinetic energy)."""
         c = self.coeffs
         if self.trip:
             if soc_ref is None:
@@ -119,6 +138,8 @@ class Reward:
             ref = np.asarray(soc_ref, dtype=np.float64)
         else:
             ref = c["soc_ref"]
+        if self.kinetic_soc_per_mps2:
+            ref = ref - self.kinetic_soc_per_mps2 * np.square(speed_mps)
         s0 = c["equivalence_factor"] * c["equivalence_factor_scale"]
         return s0 + c["soc_feedback"] * (ref - soc) / self.soc_window
 
@@ -163,25 +184,32 @@ def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: floa
             raise HevRlError(f"reward.trip_end_soc_margin={coeffs['trip_end_soc_margin']}: the "
                              f"trip's end SOC min_soc + margin must lie below max_soc "
                              f"{veh.max_soc}")
-    return Reward(kind, coeffs, max(veh.max_soc - veh.min_soc, 1e-9), trip, end_soc)
+    kinetic = coeffs.get("soc_ref_kinetic", 0.0)
+    if not 0.0 <= kinetic <= 1.0:
+        raise HevRlError(f"reward.soc_ref_kinetic={kinetic}: allowed a share of the kinetic "
+                         "energy in [0, 1] (0 = off)")
+    return Reward(kind, coeffs, max(veh.max_soc - veh.min_soc, 1e-9), trip, end_soc,
+                  float(kinetic_soc(veh, 1.0, kinetic)))
 
 
 def fit_equivalence_factor(veh: Vehicle, cyc: Cycle, init_soc: float, soc_ref: float,
-                           soc_feedback: float) -> float:
+                           soc_feedback: float, soc_ref_kinetic: float = 0.0) -> float:
     """The s0 at which the equivalent-fuel reward's greedy policy (ECMS, one step's look-ahead,
     with the reward's SOC feedback around `soc_ref`) driving `cyc` from `init_soc` holds the SOC
     at `soc_ref` on average: there the feedback term averages zero, and s0 is the cycle's mean
     price of charge. Fitting the final SOC instead over-prices charge for a vehicle whose cycle
     ends in a climb it cannot power alone: the 2016 BMW i3 REx on WLTP-C3's extra-high phase,
     s0 2.98 against 2.63 here, at which its greedy policy reaches 93 % of DP on UDDS instead of
-    98 % (scripts/equivalence_factor.py --s0 fit,final)."""
+    98 % (scripts/equivalence_factor.py --s0 fit,final). With `soc_ref_kinetic` the reference
+    moves with the trace's speed (on the trace, the speed the reward reads) and the fit holds
+    the SOC at the reference's mean."""
     from hev_rl.optimal.ecms import bisect_equivalence, mean_soc
     from hev_rl.optimal.problem import default_settings, make_problem
 
     settings = default_settings(ecms_soc_feedback=float(soc_feedback))
     problem = make_problem(veh, cyc, float(init_soc), settings)
-    reference = np.full(len(cyc), float(soc_ref))
-    s0, _, _, _ = bisect_equivalence(problem, reference, mean_soc, float(soc_ref),
+    reference = float(soc_ref) - kinetic_soc(veh, cyc.speed_mps, float(soc_ref_kinetic))
+    s0, _, _, _ = bisect_equivalence(problem, reference, mean_soc, float(reference.mean()),
                                      settings.ecms_s_low, settings.ecms_s_high)
     return float(s0)
 
@@ -200,6 +228,7 @@ def resolve_equivalence_factor(veh: Vehicle, cyc: Cycle, reward_cfg: Mapping[str
     soc_ref = cs_start_soc(veh, float(cs_soc_margin)) if soc_ref == "cs" else _number(
         "soc_ref", soc_ref)
     feedback = _number("soc_feedback", cfg["soc_feedback"])
+    kinetic = _number("soc_ref_kinetic", cfg.get("soc_ref_kinetic", 0.0))
     cfg["equivalence_factor"] = round(fit_equivalence_factor(veh, cyc, init_soc, soc_ref,
-                                                             feedback), 4)
+                                                             feedback, kinetic), 4)
     return cfg

@@ -136,6 +136,11 @@ def check_train_config(cfg: DictConfig) -> None:
                          "spread) or a share of training in (0, 1]")
     if not 0 <= t.init_soc_spread <= 1:
         raise HevRlError(f"train.init_soc_spread={t.init_soc_spread}: must be in [0, 1]")
+    if not 0 <= t.get("trip_ref_spread", 0.0) <= 1:
+        raise HevRlError(f"train.trip_ref_spread={t.trip_ref_spread}: must be in [0, 1]")
+    if t.get("trip_ref_spread", 0.0) and cfg.reward.get("soc_ref") != "trip":
+        raise HevRlError(f"train.trip_ref_spread={t.trip_ref_spread}: needs reward.soc_ref=trip "
+                         f"(the reference it moves), not {cfg.reward.get('soc_ref')!r}")
     if a.replay.type == "prioritized":
         if a.replay.alpha < 0 or not 0 <= a.replay.beta0 <= 1 or a.replay.eps <= 0:
             raise HevRlError("agent.replay: need alpha >= 0, 0 <= beta0 <= 1, eps > 0")
@@ -385,14 +390,21 @@ class _StopRequest:
 
 def episode_start(cfg: DictConfig, env: PowerSplitEnv, rng: np.random.Generator) -> dict | None:
     """Reset options of a training episode: a start SOC drawn uniformly within
-    train.init_soc_spread of the configured start (clipped to the SOC window), or None (the
-    configured start) when the spread is 0. Evaluation always starts at the configured start."""
+    train.init_soc_spread of the configured start (clipped to the SOC window), and the trip
+    reference's start drawn within train.trip_ref_spread of the start SOC; None (the configured
+    start, on the line) when both spreads are 0. Evaluation always starts at the configured
+    start, on the line."""
     spread = float(cfg.train.init_soc_spread)
-    if not spread:
+    ref_spread = float(cfg.train.get("trip_ref_spread", 0.0))
+    if not (spread or ref_spread):
         return None
-    veh = env.vehicle
-    soc = env.runs.init_soc + rng.uniform(-spread, spread)
-    return {"init_soc": float(min(max(soc, veh.min_soc), veh.max_soc))}
+    veh, options = env.vehicle, {}
+    if spread:
+        soc = env.runs.init_soc + rng.uniform(-spread, spread)
+        options["init_soc"] = float(min(max(soc, veh.min_soc), veh.max_soc))
+    if ref_spread:
+        options["trip_ref_offset"] = float(rng.uniform(-ref_spread, ref_spread))
+    return options
 
 
 def _rule_baseline(veh, cyc, env: PowerSplitEnv):

@@ -4,6 +4,7 @@
                                          [--cycles wltp_c3,udds,hwfet,nedc,us06]
                                          [--feedback 5,20,50] [--s0 auto,fit,final]
                                          [--refs outputs/bench/cs/refs.csv]
+                                         [--ref-below-start 0,halfstop] [--ref-kinetic 0,0.3]
 
 A policy that maximised the `equivalent_fuel` reward step by step would be the greedy ECMS with
 s = s0 + k (SOC_ref - SOC) / window, k = reward.soc_feedback: no bisection of s per cycle, as
@@ -14,6 +15,7 @@ the reward cannot have one. s0 by --s0:
   final  the same fit, but of the final SOC instead of the mean (what ECMS's bisection does).
 Its SOC-corrected fuel against DP's, and its end SOC against the start, is what the reward
 allows an agent at best (to one step's look-ahead), and why k = 20 and s0 = fit were chosen.
+--ref-kinetic: reward.soc_ref_kinetic, the target lowered by that share of the kinetic energy.
 DP's fuel is read from --refs (scripts/bench_cs.py's refs.csv) when given, else solved here.
 """
 
@@ -37,6 +39,10 @@ def main() -> None:
                              "the training cycle's last stop returns under the rule, "
                              "scripts/final_stop_regen.py); the greedy policy and the fit of s0 "
                              "both use start - this")
+    parser.add_argument("--ref-kinetic", default="0",
+                        help="shares of the vehicle's kinetic energy the SOC target sets aside "
+                             "for the next stop's regeneration: target = start - share x "
+                             "0.5 m v^2 / battery kWh (v the trace's speed at the step's start)")
     args = parser.parse_args()
 
     from final_stop_regen import final_deceleration_start
@@ -44,7 +50,7 @@ def main() -> None:
     from hev_rl.optimal import optimal
     from hev_rl.optimal.ecms import bisect_equivalence, final_soc, greedy_pass
     from hev_rl.optimal.problem import default_settings, make_problem
-    from hev_rl.reward import fit_equivalence_factor
+    from hev_rl.reward import fit_equivalence_factor, kinetic_soc
     from hev_rl.sim import physics as P
     from hev_rl.sim.run import result_from_traces
     from hev_rl.simulate import resolve_cycle, resolve_vehicle, simulate
@@ -72,27 +78,29 @@ def main() -> None:
                 dp_kwh[cycle] = float(hit.soc_corrected_fuel_kwh.iloc[0])
             else:
                 dp_kwh[cycle] = optimal(veh, resolve_cycle(cycle), "dp", "cs").soc_corrected_fuel_kwh
-        for k, below in ((float(x), b) for x in args.feedback.split(",")
-                         for b in args.ref_below_start.split(",")):
+        for k, below, kin in ((float(x), b, float(e)) for x in args.feedback.split(",")
+                              for b in args.ref_below_start.split(",")
+                              for e in args.ref_kinetic.split(",")):
             settings = default_settings(ecms_soc_feedback=k)
             train = make_problem(veh, resolve_cycle(cycles[0]), "cs", settings)
             ref = train.init_soc - below_start(below, veh, cycles[0])
-            sustain = np.full(len(train.cycle), ref)
+            sustain = np.full(len(train.cycle), ref) - kinetic_soc(veh, train.cycle.speed_mps, kin)
             for rule in rules:
                 if rule == "auto":
                     s0 = 1.0 / veh.fc_peak_eff
                 elif rule == "fit":
-                    s0 = fit_equivalence_factor(veh, train.cycle, train.init_soc, ref, k)
+                    s0 = fit_equivalence_factor(veh, train.cycle, train.init_soc, ref, k, kin)
                 else:
                     s0 = bisect_equivalence(train, sustain, final_soc, train.init_soc,
                                             settings.ecms_s_low, settings.ecms_s_high)[0]
                 for cycle in cycles:
                     cyc = resolve_cycle(cycle)
                     problem = make_problem(veh, cyc, "cs", settings)
-                    traces, _ = greedy_pass(problem, s0, np.full(len(cyc), ref))
+                    traces, _ = greedy_pass(problem, s0, np.full(len(cyc), ref)
+                                            - kinetic_soc(veh, cyc.speed_mps, kin))
                     res = result_from_traces(veh, cyc, "greedy", traces[None])
                     rows.append({"vehicle": name, "cycle": cycle, "s0_rule": rule, "s0": s0,
-                                 "k": k, "ref_below_start": below,
+                                 "k": k, "ref_below_start": below, "ref_kinetic": kin,
                                  "share_of_dp_pct": 100 * dp_kwh[cycle] / res.soc_corrected_fuel_kwh,
                                  "d_soc": float(traces[-1, P.SOC] - traces[0, P.SOC]),
                                  "max_miss_mps": res.max_speed_miss_mps})
@@ -101,7 +109,7 @@ def main() -> None:
         print(frame.round(4).to_string(index=False))
         print("\nper s0 rule, k and target below the start: worst share of DP, largest "
               "|end SOC - start|")
-        print(frame.groupby(["s0_rule", "k", "ref_below_start"]).agg(worst_share_pct=("share_of_dp_pct", "min"),
+        print(frame.groupby(["s0_rule", "k", "ref_below_start", "ref_kinetic"]).agg(worst_share_pct=("share_of_dp_pct", "min"),
                                      median_share_pct=("share_of_dp_pct", "median"),
                                      max_abs_d_soc=("d_soc", lambda d: d.abs().max()))
               .round(3).to_string())

@@ -153,6 +153,19 @@ MUTANTS = [
            "t[..., P.FC_KW_IN], np.full(n, veh.fc_peak_eff))",
            "t[..., P.FC_KW_IN], np.full(n, 0.5 * veh.fc_peak_eff))",
            ("tests/test_soc_corrected.py",), "the engine-never-ran efficiency (PHEV branch)"),
+    # --- issue 11: the kinetic SOC reference (reward.soc_ref_kinetic) ---
+    Mutant("kinetic_reference_raised", "hev_rl/reward.py",
+           "ref = ref - self.kinetic_soc_per_mps2 * np.square(speed_mps)",
+           "ref = ref + self.kinetic_soc_per_mps2 * np.square(speed_mps)", ("tests/test_cs.py",),
+           "the kinetic term raising the SOC target at speed instead of lowering it"),
+    Mutant("kinetic_reference_at_step_end", "hev_rl/reward.py",
+           "s = self.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH])",
+           "s = self.equivalence(prev[:, P.SOC], soc_ref, rows[:, P.MPS_ACH])", ("tests/test_cs.py",),
+           "the kinetic term read at the step's end speed (unknown when the split is chosen)"),
+    Mutant("kinetic_fit_ignores_the_reference", "hev_rl/reward.py",
+           "s0, _, _, _ = bisect_equivalence(problem, reference, mean_soc, float(reference.mean()),",
+           "s0, _, _, _ = bisect_equivalence(problem, reference, mean_soc, float(soc_ref),",
+           ("tests/test_cs.py",), "the fit holding the mean SOC at the standing target"),
 ]
 
 

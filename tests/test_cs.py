@@ -52,7 +52,7 @@ def test_engine_kw_share_by_hand():
 def test_engine_kw_gives_the_engine_the_power_asked_for():
     """Without the shield, with u = 0.15 all along: the engine gives 0.15 fc_max_kw wherever the
     step asks for more than that and the engine's ramp allows it, and never more."""
-    cfg = _cs_cfg("env.shield=none")
+    cfg = _cs_cfg("env.shield=none", "env.shield_ahead_s=0")
     env = _env(cfg)
     env.reset(seed=0)
     asked_kw = 0.15 * env.vehicle.fc_max_kw
@@ -123,6 +123,60 @@ def test_equivalent_fuel_reward_by_hand():
     np.testing.assert_allclose(r, [-(40.0 - 5.0 * s0), -(12.0 * s_low) * 2.0 - 3.0 * 0.5])
     # Below the target a battery kWh costs more: the feedback's sign.
     assert s_low > s0
+
+
+def test_the_kinetic_reference_sets_the_kinetic_energy_aside_at_the_steps_start_speed():
+    from hev_rl.reward import kinetic_soc
+    from hev_rl.sim import constants as C
+
+    veh = resolve_vehicle("cmax")
+    # The whole kinetic energy is FASTSim's max_regen_kwh at its max regen speed.
+    assert kinetic_soc(veh, C.MAX_REGEN_SPEED_MPS, 1.0) * veh.ess_max_kwh == pytest.approx(
+        veh.max_regen_kwh, rel=1e-12)
+    cfg = OmegaConf.to_container(_cs_cfg("reward.equivalence_factor=auto").reward, resolve=True)
+    plain = make_reward(veh, {**cfg, "soc_ref_kinetic": 0.0}, 0.05)
+    kinetic = make_reward(veh, {**cfg, "soc_ref_kinetic": 0.3}, 0.05)
+    prev = np.zeros((3, P.N_SIGNALS))
+    rows = np.zeros((3, P.N_SIGNALS))
+    prev[:, P.SOC] = veh.min_soc + 0.05
+    prev[:, P.MPS_ACH] = [0.0, 30.0, 0.0]
+    rows[:, P.MPS_ACH] = [0.0, 30.0, 30.0]
+    rows[:, P.ESS_KW_OUT] = 10.0
+    args = (np.array([0.0, 30.0, 30.0]), np.ones(3))
+    r_plain, r_kinetic = plain(prev, rows, *args), kinetic(prev, rows, *args)
+    # Standing, and moving off from standing (the speed at the step's start is 0): unchanged.
+    assert r_kinetic[0] == r_plain[0] and r_kinetic[2] == r_plain[2]
+    # At 30 m/s the target is lower, so battery output is cheaper by the feedback on that SOC.
+    drop_soc = kinetic_soc(veh, 30.0, 0.3)
+    cheaper_kw = 10.0 * cfg["soc_feedback"] * drop_soc / (veh.max_soc - veh.min_soc)
+    assert r_kinetic[1] - r_plain[1] == pytest.approx(cheaper_kw, rel=1e-9) and cheaper_kw > 0.5
+    for bad, allowed in ((-0.1, "a finite number >= 0"), (1.5, r"a share .* in \[0, 1\]")):
+        with pytest.raises(HevRlError, match=rf"reward.soc_ref_kinetic={bad}: .*{allowed}"):
+            make_reward(veh, {**cfg, "soc_ref_kinetic": bad}, 0.05)
+
+
+def test_the_kinetic_reference_brings_nedcs_last_stop_back_to_the_start():
+    """The greedy policy of the reward (ECMS with its feedback, fitted on WLTP-C3) on the C-MAX's
+    NEDC, whose last stop from 120 km/h returns charge: with soc_ref_kinetic it arrives lower and
+    ends nearer its start, and the fit still holds the mean SOC at the (moving) reference."""
+    from hev_rl.optimal.ecms import greedy_pass
+    from hev_rl.optimal.problem import default_settings, make_problem
+    from hev_rl.reward import kinetic_soc
+
+    veh, train, nedc = resolve_vehicle("cmax"), resolve_cycle("wltp_c3"), resolve_cycle("nedc")
+    start, k = veh.min_soc + 0.05, 20.0
+    settings = default_settings(ecms_soc_feedback=k)
+    end = {}
+    for share in (0.0, 0.3):
+        s0 = fit_equivalence_factor(veh, train, start, start, k, share)
+        fitted = greedy_pass(make_problem(veh, train, start, settings), s0,
+                             start - kinetic_soc(veh, train.speed_mps, share))[0]
+        reference_mean = float(np.mean(start - kinetic_soc(veh, train.speed_mps, share)))
+        assert abs(fitted[:, P.SOC].mean() - reference_mean) <= settings.cs_soc_tol
+        traces = greedy_pass(make_problem(veh, nedc, start, settings), s0,
+                             start - kinetic_soc(veh, nedc.speed_mps, share))[0]
+        end[share] = traces[-1, P.SOC] - start
+    assert end[0.0] > 0.01 and abs(end[0.3]) < 0.5 * end[0.0]
 
 
 @pytest.mark.parametrize("vehicle", ["prius", "i3"])
@@ -197,11 +251,10 @@ def test_a_short_cs_training_ends_near_its_start_soc(short_cycle, tmp_path):
     # evaluations on other cycles do not refit it on the cycle they drive.
     start = run.init_soc(run.cycle)
     saved_s0 = run.reward_cfg["equivalence_factor"]
-    assert saved_s0 == round(fit_equivalence_factor(run.vehicle, run.cycle, start, start,
-                                                    cfg.reward.soc_feedback), 4)
+    fit_args = (start, start, cfg.reward.soc_feedback, cfg.reward.soc_ref_kinetic)
+    assert saved_s0 == round(fit_equivalence_factor(run.vehicle, run.cycle, *fit_args), 4)
     other = resolve_cycle("hwfet")
-    assert abs(fit_equivalence_factor(run.vehicle, other, start, start,
-                                      cfg.reward.soc_feedback) - saved_s0) > 0.01
+    assert abs(fit_equivalence_factor(run.vehicle, other, *fit_args) - saved_s0) > 0.01
     env = PowerSplitEnv(run.vehicle, other, run.env_cfg, run.reward_cfg)
     assert env.runs.reward.coeffs["equivalence_factor"] == saved_s0
 
@@ -275,6 +328,7 @@ def test_share_of_dp_is_given_beside_the_miss_also_off_the_trace():
     (["experiment=cs", "vehicle.db_id=19"], "no power split to learn"),      # a BEV
     (["experiment=cs", "vehicle.db_id=1"], "no power split to learn"),       # a conventional car
     (["experiment=cs", "vehicle.db_id=63"], "stop_start flag"),              # motor capped at 0
+    (["experiment=cs", "train.trip_ref_spread=0.1"], "needs reward.soc_ref=trip (the reference"),
 ])
 def test_bad_experiment_input_is_one_line_exit_2_and_writes_nothing(args, message, tmp_path):
     from typer.testing import CliRunner

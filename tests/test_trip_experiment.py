@@ -113,6 +113,41 @@ def test_the_trip_reward_by_hand():
     assert t[1:, P.FC_KW_IN].max() > 1.0 and np.ptp(s) > 0  # both terms and the feedback at work
 
 
+def test_an_offset_reference_starts_off_the_soc_in_reward_and_observation_alike():
+    """train.trip_ref_spread: the episode's line starts trip_ref_offset from the start SOC, and
+    both the SOC feature and the reward's s read that line; without the option, on the line."""
+    from hev_rl.train import episode_start
+
+    cfg = _trip_cfg("train.trip_ref_spread=0.1")
+    env = _env(cfg)
+    veh, c = env.vehicle, cfg.reward
+    end_soc = veh.min_soc + c.trip_end_soc_margin
+    obs, _ = env.reset(seed=0, options={"init_soc": 0.8, "trip_ref_offset": -0.06})
+    assert obs[0] == pytest.approx(0.06 / cfg.env.soc_band_halfwidth, rel=1e-9)
+    _, r, _, _, _ = env.step(np.array([0.4]))
+    t = env.traces
+    s = (c.equivalence_factor_scale / veh.fc_peak_eff
+         + c.soc_feedback * (0.74 - 0.8) / (veh.max_soc - veh.min_soc))
+    dt = np.diff(env.current_cycle.time_s[:2])[0]
+    assert r == pytest.approx(-c.a1 * (t[1, P.FC_KW_IN] + s * t[1, P.ESS_KW_OUT]) * dt, rel=1e-9)
+    assert env.runs.trip_reference(0, 0) == pytest.approx(0.74)
+    assert trip_soc_reference(0.74, end_soc, np.ones(1))[0] == pytest.approx(end_soc)
+    # Clipped to the window: a line cannot start above max_soc.
+    env.reset(seed=0, options={"trip_ref_offset": 0.5})
+    assert env.runs.trip_reference(0, 0) == pytest.approx(veh.max_soc)
+    # Training draws the offsets within the spread from the seeded generator; evaluation (no
+    # options) and the preset (spread 0) start on the line.
+    draws = [episode_start(cfg, env, np.random.default_rng(3))["trip_ref_offset"]
+             for _ in range(2)]
+    assert draws[0] == draws[1] and abs(draws[0]) <= 0.1
+    offsets = [episode_start(cfg, env, rng)["trip_ref_offset"]
+               for rng in [np.random.default_rng(4)] for _ in range(200)]
+    assert max(offsets) > 0.08 and min(offsets) < -0.08
+    assert episode_start(_trip_cfg(), env, np.random.default_rng(0)) is None
+    obs, _ = env.reset(seed=0)
+    assert obs[0] == pytest.approx(0.0, abs=1e-9)
+
+
 def test_the_reference_falls_linearly_from_the_start_to_the_end_target():
     share = np.array([0.0, 0.25, 1.0])
     np.testing.assert_allclose(trip_soc_reference(0.9, 0.26, share), [0.9, 0.74, 0.26])
@@ -154,6 +189,7 @@ def test_the_papers_reward_has_no_trip_reference():
     (["env.observe_trip=maybe"], "env.observe_trip='maybe'"),
     (["reward.soc_ref=route"], "reward.soc_ref='route': allowed cs, trip or a number"),
     (["reward.soc_ref=cs"], "needs reward.soc_ref=trip"),
+    (["train.trip_ref_spread=2"], "train.trip_ref_spread=2: must be in [0, 1]"),
 ])
 def test_bad_trip_input_at_the_command_line_is_one_line_exit_2_and_writes_nothing(
         args, message, tmp_path):

@@ -20,6 +20,18 @@ env:
   observe_shield: true
   # The engine's power, not its share of the demand: its efficiency is a function of its power.
   action_map: engine_kw
+  # The shield's look-ahead (as experiment=trip): the engine is kept high enough that its ramp
+  # limit covers what the motor cannot give in the next 6 s of the trace. With the kinetic
+  # reference below, the actor ran the battery harder at speed and cut the engine in the middle
+  # of US06's hard acceleration at 574-578 s (Prius s0, s1 0.72 m/s behind, Sonata s2 0.60,
+  # the rule 0.56, 0.33); with it, every cell is within the rule's miss + 0.1 m/s.
+  shield_ahead_s: 6
+
+reward:
+  # The SOC target lowered by 0.3 x the kinetic energy, the room the next stop's regeneration
+  # fills: NEDC's last stop from 120 km/h returned up to +0.026 SOC to actors that arrived at
+  # their start SOC (C-MAX s0 ended +0.026, s2 +0.022; with it +0.003, +0.007).
+  soc_ref_kinetic: 0.3
 
 agent:
   # The equivalent-fuel reward prices battery charge at the fuel that must replace it, so the

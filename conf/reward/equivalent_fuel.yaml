@@ -31,6 +31,12 @@ soc_feedback: 20.0
 # that the battery is spread over the trip rather than emptied first and then sustained. The
 # trip's length comes from the cycle trace, as a navigation system would give it.
 soc_ref: cs
+# Share of the vehicle's kinetic energy (at the step's start) by which the reference is lowered:
+# the room the next stop's regeneration will fill, so that a sustaining policy arrives at a stop
+# below its target by about what braking returns. 0 = off. Greedy, five vehicles x five cycles
+# (scripts/equivalence_factor.py --ref-kinetic): median share of DP 99.58 % at 0, 99.69 at 0.2,
+# 99.72 at 0.3, 99.67 at 0.4; the C-MAX's NEDC end SOC +0.015 -> +0.004 at 0.3.
+soc_ref_kinetic: 0.0
 # soc_ref trip: where the reference ends, above min_soc. DP from full on a trip ends 0.01-0.02
 # above min_soc (Prius 4 x WLTP-C3: 0.266, min_soc 0.25); 0.01 leaves the feedback room to hold
 # the SOC off min_soc, where the rule's own charge sustaining would take over.

@@ -12,6 +12,10 @@ checkpoint_episodes: [1]
 # Training episodes start at a SOC drawn uniformly within this of env.init_soc's start (clipped to
 # the window), so that the policy meets the SOCs it must correct; evaluation starts at the start.
 init_soc_spread: 0.0
+# reward.soc_ref=trip only: each training episode's SOC line starts at a point drawn uniformly
+# within this of the start SOC (clipped to the window), so that the policy meets SOCs above and
+# below its line (from full, on the line, it never does); evaluation starts on the line.
+trip_ref_spread: 0.0
 torch_threads: 1          # small networks: one thread is fastest
 progress: true
 # For tests: behave as if Ctrl-C were pressed at this global step.
