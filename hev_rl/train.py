@@ -138,7 +138,11 @@ def check_train_config(cfg: DictConfig) -> None:
         raise HevRlError(f"train.init_soc_spread={t.init_soc_spread}: must be in [0, 1]")
     if not 0 <= t.get("trip_ref_spread", 0.0) <= 1:
         raise HevRlError(f"train.trip_ref_spread={t.trip_ref_spread}: must be in [0, 1]")
-    if t.get("trip_ref_spread", 0.0) and cfg.reward.get("soc_ref") != "trip":
+    soc_ref = cfg.reward.get("soc_ref")
+    # An unknown soc_ref string is the reward's own error to name (hev_rl.reward.make_reward).
+    valid_other = soc_ref == "cs" or (isinstance(soc_ref, (int, float))
+                                      and not isinstance(soc_ref, bool))
+    if t.get("trip_ref_spread", 0.0) and valid_other:
         raise HevRlError(f"train.trip_ref_spread={t.trip_ref_spread}: needs reward.soc_ref=trip "
                          f"(the reference it moves), not {cfg.reward.get('soc_ref')!r}")
     if a.replay.type == "prioritized":

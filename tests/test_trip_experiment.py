@@ -136,14 +136,15 @@ def test_an_offset_reference_starts_off_the_soc_in_reward_and_observation_alike(
     env.reset(seed=0, options={"trip_ref_offset": 0.5})
     assert env.runs.trip_reference(0, 0) == pytest.approx(veh.max_soc)
     # Training draws the offsets within the spread from the seeded generator; evaluation (no
-    # options) and the preset (spread 0) start on the line.
+    # options) and a spread of 0 start on the line.
     draws = [episode_start(cfg, env, np.random.default_rng(3))["trip_ref_offset"]
              for _ in range(2)]
     assert draws[0] == draws[1] and abs(draws[0]) <= 0.1
     offsets = [episode_start(cfg, env, rng)["trip_ref_offset"]
                for rng in [np.random.default_rng(4)] for _ in range(200)]
     assert max(offsets) > 0.08 and min(offsets) < -0.08
-    assert episode_start(_trip_cfg(), env, np.random.default_rng(0)) is None
+    assert episode_start(_trip_cfg("train.trip_ref_spread=0"), env,
+                         np.random.default_rng(0)) is None
     obs, _ = env.reset(seed=0)
     assert obs[0] == pytest.approx(0.0, abs=1e-9)
 

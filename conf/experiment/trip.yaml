@@ -89,6 +89,11 @@ train:
   episodes: 10
   # Random trips of 3 to 5 WLTP-C3s (70-116 km), so that the policy meets trips of other
   # lengths than the one evaluated; none of udds, hwfet, us06, nedc (the mixed test trip).
+  # Each episode's SOC line starts within +-0.1 of the start SOC, so that the policy meets SOCs
+  # off its line: from full it starts on it and, trained on WLTP-C3s only, the Prius s0 policy
+  # drifted 0.25 above it on the mixed trip and never came back (1.572 x DP's fuel, end SOC
+  # 0.525 against DP's 0.271); with it 1.035 x, 0.277 (4 x WLTP-C3 1.023 x as before).
+  trip_ref_spread: 0.1
   cycle_augment:
     trip_parts: [wltp_c3]
     trip_parts_min: 3
