@@ -28,10 +28,11 @@ env:
   shield_ahead_s: 6
 
 reward:
-  # The SOC target lowered by 0.3 x the kinetic energy, the room the next stop's regeneration
+  # The SOC target lowered by 0.2 x the kinetic energy (the share that balances WLTP-C3, the
+  # training cycle, best on the greedy ceiling), the room the next stop's regeneration
   # fills: NEDC's last stop from 120 km/h returned up to +0.026 SOC to actors that arrived at
-  # their start SOC (C-MAX s0 ended +0.026, s2 +0.022; with it +0.003, +0.007).
-  soc_ref_kinetic: 0.3
+  # their start SOC (C-MAX s0 ended +0.026, s2 +0.022). Bench: 75/75 at 0.2, 73/75 at 0.3.
+  soc_ref_kinetic: 0.2
 
 agent:
   # The equivalent-fuel reward prices battery charge at the fuel that must replace it, so the
