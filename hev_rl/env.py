@@ -25,7 +25,13 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from hev_rl.errors import HevRlError
-from hev_rl.reward import make_reward, resolve_equivalence_factor, reward_type, trip_soc_reference
+from hev_rl.reward import (
+    battery_covers_trip,
+    make_reward,
+    resolve_equivalence_factor,
+    reward_type,
+    trip_soc_reference,
+)
 from hev_rl.sim import physics as P
 from hev_rl.sim.cycle import Cycle
 from hev_rl.sim.run import check_init_soc, cs_start_soc, default_init_soc, shield_mode
@@ -59,10 +65,12 @@ class ObservationSpec:
     demand: bool = False       # the cycle power of the step about to be taken
     shield: bool = False       # the shield's hold: share of min_fc_time_on still to run
     trip: bool = False         # the share of the trip's distance still ahead
+    trip_range: bool = False   # whether the battery covers the trip (1) or not (0)
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> ObservationSpec:
-        for key in ("observe_powertrain", "observe_demand", "observe_shield", "observe_trip"):
+        for key in ("observe_powertrain", "observe_demand", "observe_shield", "observe_trip",
+                    "observe_trip_range"):
             if not isinstance(cfg[key], bool):
                 raise HevRlError(f"env.{key}={cfg[key]!r}: allowed true, false")
         preview = cfg["preview_s"]
@@ -75,11 +83,13 @@ class ObservationSpec:
         if isinstance(halfwidth, bool) or not isinstance(halfwidth, (int, float)) or not 0 < halfwidth <= 1:
             raise HevRlError(f"env.soc_band_halfwidth={halfwidth!r}: must be a number in (0, 1]")
         return cls(cfg["observe_powertrain"], preview, cfg["soc_observation"], float(halfwidth),
-                   cfg["observe_demand"], cfg["observe_shield"], cfg["observe_trip"])
+                   cfg["observe_demand"], cfg["observe_shield"], cfg["observe_trip"],
+                   cfg["observe_trip_range"])
 
     @property
     def dim(self) -> int:
-        return 4 + 2 * self.powertrain + self.preview_s + self.demand + self.shield + self.trip
+        return (4 + 2 * self.powertrain + self.preview_s + self.demand + self.shield + self.trip
+                + self.trip_range)
 
     def space(self) -> spaces.Box:
         low, high = list(_PAPER_BOUNDS[0]), list(_PAPER_BOUNDS[1])
@@ -91,7 +101,7 @@ class ObservationSpec:
         low += [_PREVIEW_BOUNDS[0]] * self.preview_s
         high += [_PREVIEW_BOUNDS[1]] * self.preview_s
         for wanted, (lo, hi) in ((self.demand, _DEMAND_BOUNDS), (self.shield, _SHIELD_BOUNDS),
-                                 (self.trip, _TRIP_BOUNDS)):
+                                 (self.trip, _TRIP_BOUNDS), (self.trip_range, _TRIP_BOUNDS)):
             if wanted:
                 low.append(lo)
                 high.append(hi)
@@ -237,6 +247,9 @@ class _Runs:
         if self.obs.soc == "trip" and not self.reward.trip:
             raise HevRlError("env.soc_observation=trip is the SOC around the trip reference: it "
                              "needs reward.soc_ref=trip")
+        if self.obs.trip_range and not self.reward.trip:
+            raise HevRlError("env.observe_trip_range=true says whether the battery covers the trip "
+                             "down to its end SOC: it needs reward.soc_ref=trip")
         self.cycle_sampler = cycle_sampler
         self.n_runs = n_runs
         self.init_soc = self._init_soc(cycle)
@@ -261,6 +274,10 @@ class _Runs:
         # Where each run's trip reference starts: its start SOC, or (training, with
         # train.trip_ref_spread) off it, so that the policy meets SOCs off the line.
         self.trip_ref_start = np.full(n_runs, np.nan)
+        # Whether the battery covers each run's trip (reward.trip_range_aware, observe_trip_range),
+        # judged once at the trip's start.
+        self.uses_range = self.reward.range_aware or self.obs.trip_range
+        self.trip_covered = np.zeros(n_runs, dtype=bool)
 
     @staticmethod
     def _engine_min_kw(veh: Vehicle, eff_share: object, action_map: str) -> float:
@@ -334,6 +351,18 @@ class _Runs:
         self.traces[b] = np.empty((len(cyc), P.N_SIGNALS))
         P.initial_row(self.veh.kernel, soc, cyc.speed_mps[0], self.traces[b][0])
         self.index[b] = 0
+        self.trip_covered[b] = self._covers(b)
+
+    def _covers(self, b: int) -> bool:
+        """Whether the battery covers run b's trip from its start SOC (`battery_covers_trip`)."""
+        if not self.uses_range:
+            return False
+        cyc = self.cycles[b]
+        demand_kw = np.empty(len(cyc))
+        P.cycle_demand_kw(self.veh.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
+                          cyc.cos_slope, demand_kw)
+        return battery_covers_trip(self.veh, cyc.time_s, demand_kw,
+                                   float(self.traces[b][0][P.SOC]), self.reward.trip_end_soc)
 
     def observe(self, b: int) -> np.ndarray:
         cyc, i = self.cycles[b], int(self.index[b])
@@ -373,6 +402,10 @@ class _Runs:
             # How much trip is left decides how much battery may be spent now: on a trip longer
             # than the electric range, the optimum spreads the charge over the whole trip.
             features.append(1.0 - self.share_driven[b][i])
+        if self.obs.trip_range:
+            # The battery's charge is worth fuel only on a trip it does not cover: with
+            # reward.trip_range_aware the reward's price of charge turns on this.
+            features.append(float(self.trip_covered[b]))
         return np.array(features, dtype=np.float32)
 
     def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -414,7 +447,8 @@ class _Runs:
         soc_ref = None
         if self.reward.trip:  # the reference at each step's start, as the feedback reads it
             soc_ref = np.array([self.trip_reference(b, int(self.index[b]) - 1) for b in range(n)])
-        return self.reward(prev, rows, mps, dt, soc_ref), truncated, share
+        covered = self.trip_covered if self.reward.range_aware else None
+        return self.reward(prev, rows, mps, dt, soc_ref, covered), truncated, share
 
     def state(self, b: int) -> dict[str, Any]:
         """What a checkpoint needs to continue run b mid-episode."""
@@ -430,6 +464,7 @@ class _Runs:
         self.share_driven[b] = self._share_driven(self.cycles[b])
         self.traces[b] = np.array(state["traces"])
         self.index[b] = int(state["index"])
+        self.trip_covered[b] = self._covers(b)
 
 
 class PowerSplitEnv(gym.Env):

@@ -166,6 +166,22 @@ MUTANTS = [
            "s0, _, _, _ = bisect_equivalence(problem, reference, mean_soc, float(reference.mean()),",
            "s0, _, _, _ = bisect_equivalence(problem, reference, mean_soc, float(soc_ref),",
            ("tests/test_cs.py",), "the fit holding the mean SOC at the standing target"),
+    # --- issue 15: a trip the battery covers (reward.trip_range_aware, env.observe_trip_range) ---
+    Mutant("range_estimate_counts_regen", "hev_rl/reward.py",
+           "drive_kw = np.maximum(np.asarray(demand_kw, dtype=np.float64)[1:], 0.0)",
+           "drive_kw = np.asarray(demand_kw, dtype=np.float64)[1:]", ("tests/test_trip_range.py",),
+           "the estimate netting braking against driving (no longer an upper bound)"),
+    Mutant("range_covered_keeps_s0", "hev_rl/reward.py",
+           "s0 = np.where(covered, 0.0, s0)", "s0 = np.where(covered, s0, s0)",
+           ("tests/test_trip_range.py",), "a covered trip priced as a depleting one"),
+    Mutant("range_budget_from_min_soc", "hev_rl/reward.py",
+           "budget_kwh = (float(start_soc) - float(end_soc)) * veh.ess_max_kwh",
+           "budget_kwh = float(start_soc) * veh.ess_max_kwh", ("tests/test_trip_range.py",),
+           "the budget counting the charge below the trip's end SOC"),
+    Mutant("range_flag_not_restored", "hev_rl/env.py",
+           "        self.index[b] = int(state[\"index\"])\n        self.trip_covered[b] = self._covers(b)",
+           "        self.index[b] = int(state[\"index\"])", ("tests/test_trip_range.py",),
+           "a checkpoint resumed mid-trip with another trip's flag"),
 ]
 
 

@@ -20,6 +20,7 @@ from hev_rl.agent.ddpg import DDPG
 from hev_rl.agent.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 from hev_rl.agent.replay import Batch, PrioritizedReplayBuffer
 from hev_rl.config import compose
+from hev_rl.errors import HevRlError
 
 OBS_DIM = 3
 
@@ -187,6 +188,34 @@ def test_the_actor_climbs_the_critic_to_its_maximum():
         agent.update(batch)
     after = np.abs(agent.act(batch.obs)[:, 0] - goal).mean()
     assert before > 0.2 and after < 0.25 * before
+
+
+def test_with_actor_twin_min_the_actor_climbs_the_lower_of_the_twin_critics():
+    """Critic 1 peaks at u = 0.5, critic 2 at u = -0.5 (Q = -(u - peak)^2): their lower
+    envelope min(Q1, Q2) is critic 1's curve for u < 0 and critic 2's for u > 0, so it peaks
+    where they cross, at u = 0. The plain actor goes to critic 1's peak, SAC's objective to the
+    crossing."""
+    ends = {}
+    for twin_min in (False, True):
+        torch.manual_seed(4)
+        cfg = tiny_cfg("agent.actor_lr=0.01", "agent.action_prior_weight=0",
+                       "agent.twin_critics=true", f"agent.actor_twin_min={str(twin_min).lower()}")
+        agent = DDPG(OBS_DIM, 1, cfg, explicit_gradients=False)
+        for critic, peak in zip(agent.critics, (0.5, -0.5), strict=True):
+            params = list(critic.parameters())
+            critic.forward = (lambda c, ps: lambda obs, action: -(action[:, 0] - c) ** 2
+                              + 0.0 * sum(p.sum() for p in ps))(peak, params)
+        batch = make_batch(np.random.default_rng(4), 64)
+        for _ in range(300):
+            agent.update(batch)
+        ends[twin_min] = agent.act(batch.obs)[:, 0]
+    assert np.all(np.abs(ends[False] - 0.5) < 0.08), ends[False]
+    assert np.all(np.abs(ends[True]) < 0.08), ends[True]
+
+
+def test_actor_twin_min_needs_twin_critics():
+    with pytest.raises(HevRlError, match="needs agent.twin_critics=true"):
+        DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_twin_min=true"))
 
 
 def test_action_prior_pulls_the_actor_where_the_critic_is_flat():

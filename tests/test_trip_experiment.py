@@ -88,8 +88,9 @@ def test_the_trip_soc_observation_is_the_soc_around_the_falling_reference():
 
 def test_the_trip_reward_by_hand():
     """Each step's reward is -(fuel + s x battery) dt with s from the SOC and the trip reference
-    at the step's start."""
-    cfg = _trip_cfg()
+    at the step's start (s0 on every trip: the price of a trip the battery covers,
+    reward.trip_range_aware, is tests/test_trip_range.py's)."""
+    cfg = _trip_cfg("reward.trip_range_aware=false")
     env = _env(cfg)
     veh = env.vehicle
     distance_m = _distance_m(TRIP)
@@ -118,7 +119,7 @@ def test_an_offset_reference_starts_off_the_soc_in_reward_and_observation_alike(
     both the SOC feature and the reward's s read that line; without the option, on the line."""
     from hev_rl.train import episode_start
 
-    cfg = _trip_cfg("train.trip_ref_spread=0.1")
+    cfg = _trip_cfg("train.trip_ref_spread=0.1", "reward.trip_range_aware=false")
     env = _env(cfg)
     veh, c = env.vehicle, cfg.reward
     end_soc = veh.min_soc + c.trip_end_soc_margin

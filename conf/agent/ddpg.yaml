@@ -11,6 +11,7 @@ critic_dropout_input: true
 target_dropout: false
 # Two critics, the TD target from the smaller target estimate (TD3's clipped double Q).
 twin_critics: false
+actor_twin_min: false     # with twin_critics: the actor climbs min(Q1, Q2), as SAC's does
 # K > 0: the actor regresses onto the best of K evenly spaced actions in [-1, 1] and its own, as
 # the critic scores them, instead of following the critic's gradient (see hev_rl/agent/ddpg.py).
 actor_search_points: 0

@@ -84,9 +84,13 @@ agent:
     epsilon: 0.1
 
 train:
-  # 8 episodes took 206 s of CPU on the Prius (35 s of it evaluation after each episode); its
+  # With 8 episodes (206 s of CPU on the Prius, 35 s of it evaluation after each episode) the
   # evaluated fuel still moved by 0.5 % from episode to episode at the end (14.05-14.20 kWh).
   episodes: 10
+  # Evaluate on 4 x WLTP-C3 after episodes 5 and 10 only: each evaluation drives 7200 steps
+  # (about 4 s), ~15 % of a training evaluated after every episode, and evaluating moves no
+  # training RNG, so the run is the same to the bit (scripts/results/bench_trip_time.txt).
+  eval_every_episodes: 5
   # Random trips of 3 to 5 WLTP-C3s (70-116 km), so that the policy meets trips of other
   # lengths than the one evaluated; none of udds, hwfet, us06, nedc (the mixed test trip).
   # Each episode's SOC line starts within +-0.1 of the start SOC, so that the policy meets SOCs

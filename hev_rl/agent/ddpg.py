@@ -5,6 +5,11 @@ returns the TD errors.
 Options beyond the paper (conf/agent/ddpg.yaml; all off by default):
   twin_critics         two critics, the TD target from the smaller target estimate (TD3's
                        clipped double Q, Fujimoto et al. 2018); the actor climbs the first.
+  actor_twin_min       with twin_critics: the actor climbs the smaller of the two critics'
+                       estimates (SAC's actor objective) instead of the first's (TD3's). Where
+                       one critic's error makes an action look better than it is, the other
+                       seldom agrees, so the actor exploits fewer errors; with gamma 0 it is
+                       the one place the second critic acts at all.
   target_dropout       the target critic runs with MC dropout as the fitted critic does, so
                        that both sides of the TD error are the same estimator.
   actor_search_points  K > 0: the actor regresses onto the best of K evenly spaced actions and
@@ -35,6 +40,7 @@ import torch
 from hev_rl.agent.adam import Adam, flatten_parameters_
 from hev_rl.agent.networks import Actor, Critic, mc_dropout_q
 from hev_rl.agent.replay import Batch
+from hev_rl.errors import HevRlError
 
 
 @torch.no_grad()
@@ -64,6 +70,10 @@ class DDPG:
         decay = cfg.get("actor_smoothing_decay_until")
         self.smoothing_decay_until = None if decay is None else float(decay)
         self.smoothing_samples = int(cfg.actor_smoothing_samples)
+        self.actor_twin_min = bool(cfg.get("actor_twin_min", False))
+        if self.actor_twin_min and not cfg.twin_critics:
+            raise HevRlError("agent.actor_twin_min=true climbs the smaller of two critics: it "
+                             "needs agent.twin_critics=true")
         self.actor = Actor(obs_dim, act_dim, list(cfg.actor_hidden))
 
         def critic() -> Critic:
@@ -156,7 +166,8 @@ class DDPG:
 
         # The actor climbs the critic's mean estimate (dropout off). autograd.grad asks for the
         # actor's gradients only: the critic's weights are not trained here.
-        self.critic.set_dropout(False)
+        for critic in self.critics:
+            critic.set_dropout(False)
         policy_u = self.actor(obs)
         if self.search_points:
             actor_loss = (policy_u - self._searched_action(obs, policy_u.detach())).pow(2).mean()
@@ -165,10 +176,10 @@ class DDPG:
             # Draws from torch's generator, seeded from the config and saved in checkpoints.
             noisy_u = (policy_u.unsqueeze(0) + sigma * torch.randn(
                 (k, *policy_u.shape))).clamp(-1.0, 1.0)
-            actor_loss = -self.critic(obs.repeat(k, 1), noisy_u.reshape(-1, policy_u.shape[1])
-                                      ).mean()
+            actor_loss = -self._actor_q(obs.repeat(k, 1),
+                                        noisy_u.reshape(-1, policy_u.shape[1])).mean()
         else:
-            actor_loss = -self.critic(obs, policy_u).mean()
+            actor_loss = -self._actor_q(obs, policy_u).mean()
         if self.action_prior_weight:
             # a tie-breaker toward the prior action (engine off), see conf/agent/ddpg.yaml
             actor_loss = actor_loss + self.action_prior_weight * (
@@ -179,6 +190,14 @@ class DDPG:
         self.updates += 1
         return {"td_error": td_error.detach().numpy(), "critic_loss": float(critic_loss.detach()),
                 "actor_loss": float(actor_loss.detach())}
+
+    def _actor_q(self, obs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """What the actor climbs: the first critic's estimate, or (actor_twin_min) the smaller
+        of the two."""
+        q = self.critics[0](obs, u)
+        if self.actor_twin_min:
+            q = torch.minimum(q, self.critics[1](obs, u))
+        return q
 
     @torch.no_grad()
     def _explicit_steps(self, obs: torch.Tensor, action: torch.Tensor, target_q: torch.Tensor,
