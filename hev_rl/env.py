@@ -358,9 +358,11 @@ class _Runs:
         if not self.uses_range:
             return False
         cyc = self.cycles[b]
-        demand_kw = np.empty(len(cyc))
-        P.cycle_demand_kw(self.veh.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
-                          cyc.cos_slope, demand_kw)
+        demand_kw = self.demand_kw[b]
+        if len(demand_kw) != len(cyc):  # not kept for this env's observation and action map
+            demand_kw = np.empty(len(cyc))
+            P.cycle_demand_kw(self.veh.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
+                              cyc.cos_slope, demand_kw)
         return battery_covers_trip(self.veh, cyc.time_s, demand_kw,
                                    float(self.traces[b][0][P.SOC]), self.reward.trip_end_soc)
 

@@ -91,9 +91,10 @@ def trip_electric_kwh(veh: Vehicle, time_s: np.ndarray, demand_kw: np.ndarray) -
     """The battery energy (kWh) an all-electric drive of a trace would draw, estimated from its
     cycle power per sample (`demand_kw`, what a navigation system estimates from the route): the
     positive cycle power through the motor at its peak efficiency plus the aux load, out of the
-    battery at its one-way efficiency. Regeneration is left out and the motor's part-load losses
-    are not, so the estimate lies above what the drive draws (the i3 on 4 x WLTP-C3: 15.7 kWh
-    against 12.6 simulated): a trip it calls covered is covered."""
+    battery at its one-way efficiency. Regeneration is left out, which raises the estimate by
+    more than taking the motor at its peak efficiency lowers it, so the estimate lies above what
+    the drive draws (the i3 on 4 x WLTP-C3: 15.7 kWh against 12.6 simulated; UDDS + HWFET
+    engine-off, tests/test_trip_range.py: 1.19-1.25 x): a trip it calls covered is covered."""
     dt_s = np.diff(np.asarray(time_s, dtype=np.float64))
     drive_kw = np.maximum(np.asarray(demand_kw, dtype=np.float64)[1:], 0.0)
     battery_kw = (drive_kw / veh.mc_peak_eff + veh.aux_in_kw) / veh.kernel.ess_eff_sqrt
