@@ -34,7 +34,8 @@ equivalent_fuel (conf/reward/equivalent_fuel.yaml): the cost ECMS minimises, wit
   only where the motor cannot drive. Without it s0 prices charge as on a depleting trip, at
   which an engine step of a fraction of a kW differs from the electric one by less than the
   critic's error (the BMW i3 REx, 33 kWh, on 4 x WLTP-C3 from full: 10 such steps, 0.004 kWh of
-  fuel where DP burns none; docs/trips.md).
+  fuel where DP burns none; docs/trips.md). Measured, off in experiment=trip: it fixes the i3
+  (always covered) and breaks the Volt (covered on some training trips, not others).
 
   soc_ref_kinetic (a share, 0 = off): the reference is lowered by that share of the vehicle's
   kinetic energy at the step's start, in SOC (`kinetic_soc`), the room the next stop's

@@ -44,7 +44,9 @@ trip_end_soc_margin: 0.01
 # soc_ref trip: price a trip that the battery covers (its all-electric energy, estimated from
 # the trace as a navigation system estimates it from the route, at most the charge between the
 # start and the trip's end SOC) with s0 = 0, the costate of a SOC floor the trip never reaches;
-# other trips keep s0. Needs the agent to see which (env.observe_trip_range).
+# other trips keep s0. Needs the agent to see which (env.observe_trip_range). Measured with
+# experiment=trip (docs/trips.md, fourth round): the i3 6/6 cells (2/6 without), the Volt 1/6
+# (6/6 without; its flag changes between training trips), so off there.
 trip_range_aware: false
 # Falling behind the trace: per step missed, and per m/s of miss.
 a2: 0.0
