@@ -87,6 +87,11 @@ class ObservationSpec:
                    cfg["observe_trip_range"])
 
     @property
+    def demand_index(self) -> int | None:
+        """Where the demand feature is in the observation (None: not observed)."""
+        return 4 + 2 * self.powertrain + self.preview_s if self.demand else None
+
+    @property
     def dim(self) -> int:
         return (4 + 2 * self.powertrain + self.preview_s + self.demand + self.shield + self.trip
                 + self.trip_range)
@@ -307,9 +312,22 @@ class _Runs:
                                    veh.fc_max_kw / veh.kernel.fc_sec_to_peak_pwr, self.ahead_s,
                                    energy_kwh, veh.mc_peak_eff, veh.aux_in_kw)
 
+    @property
+    def action_cap(self) -> tuple[int, float] | None:
+        """(i, factor): with the engine_kw map every u above factor x observation[i] gives the
+        same engine power (a_max x the step's demand, what `engine_kw_share` caps it at), read
+        from the demand feature (demand / (fc_max_kw + mc_max_kw)); None where the map or the
+        observation has no such cap (agent.tie_break_weight needs one)."""
+        index = self.obs.demand_index
+        if self.cfg["action_map"] != "engine_kw" or index is None:
+            return None
+        veh = self.veh
+        return index, float(self.cfg["a_max"]) * (veh.fc_max_kw + veh.mc_max_kw) / veh.fc_max_kw
+
     def _demand(self, cyc: Cycle) -> np.ndarray:
-        """Cycle power per step (kW), if observed: a property of the trace and the vehicle."""
-        if not (self.obs.demand or self.cfg["action_map"] == "engine_kw" or self.ahead_s):
+        """Cycle power per step (kW), if used: a property of the trace and the vehicle."""
+        if not (self.obs.demand or self.cfg["action_map"] == "engine_kw" or self.ahead_s
+                or self.reward.baseline_veh is not None):
             return np.zeros(0)
         demand = np.empty(len(cyc))
         P.cycle_demand_kw(self.veh.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
@@ -450,7 +468,10 @@ class _Runs:
         if self.reward.trip:  # the reference at each step's start, as the feedback reads it
             soc_ref = np.array([self.trip_reference(b, int(self.index[b]) - 1) for b in range(n)])
         covered = self.trip_covered if self.reward.range_aware else None
-        return self.reward(prev, rows, mps, dt, soc_ref, covered), truncated, share
+        step_kw = None
+        if self.reward.baseline_veh is not None:
+            step_kw = np.array([self.demand_kw[b][self.index[b]] for b in range(n)])
+        return self.reward(prev, rows, mps, dt, soc_ref, covered, step_kw), truncated, share
 
     def state(self, b: int) -> dict[str, Any]:
         """What a checkpoint needs to continue run b mid-episode."""
@@ -493,6 +514,11 @@ class PowerSplitEnv(gym.Env):
     @property
     def current_cycle(self) -> Cycle:
         return self.runs.cycles[0]
+
+    @property
+    def action_cap(self) -> tuple[int, float] | None:
+        """See `_Runs.action_cap`."""
+        return self.runs.action_cap
 
     @property
     def traces(self) -> np.ndarray:

@@ -88,6 +88,18 @@ def trip_soc_reference(start_soc: float | np.ndarray, end_soc: float,
     return start_soc + (end_soc - start_soc) * np.asarray(share_driven, dtype=np.float64)
 
 
+def electric_battery_kw(veh: Vehicle, demand_kw: np.ndarray) -> np.ndarray:
+    """The battery output (kW) that driving a cycle power (`demand_kw`) electrically takes,
+    estimated with the motor at its peak efficiency: positive power through the motor plus the
+    aux load, out of the battery at its one-way efficiency; negative power (braking) back in
+    through both, the motor's and the battery's limits left out."""
+    demand_kw = np.asarray(demand_kw, dtype=np.float64)
+    eff_one_way = veh.mc_peak_eff * veh.kernel.ess_eff_sqrt
+    drive_kw = np.maximum(demand_kw, 0.0) / eff_one_way
+    regen_kw = np.minimum(demand_kw, 0.0) * eff_one_way
+    return drive_kw + regen_kw + veh.aux_in_kw / veh.kernel.ess_eff_sqrt
+
+
 def trip_electric_kwh(veh: Vehicle, time_s: np.ndarray, demand_kw: np.ndarray) -> float:
     """The battery energy (kWh) an all-electric drive of a trace would draw, estimated from its
     cycle power per sample (`demand_kw`, what a navigation system estimates from the route): the
@@ -98,8 +110,7 @@ def trip_electric_kwh(veh: Vehicle, time_s: np.ndarray, demand_kw: np.ndarray) -
     engine-off, tests/test_trip_range.py: 1.19-1.25 x): a trip it calls covered is covered."""
     dt_s = np.diff(np.asarray(time_s, dtype=np.float64))
     drive_kw = np.maximum(np.asarray(demand_kw, dtype=np.float64)[1:], 0.0)
-    battery_kw = (drive_kw / veh.mc_peak_eff + veh.aux_in_kw) / veh.kernel.ess_eff_sqrt
-    return float(np.sum(battery_kw * dt_s) / 3.6e3)
+    return float(np.sum(electric_battery_kw(veh, drive_kw) * dt_s) / 3.6e3)
 
 
 def battery_covers_trip(veh: Vehicle, time_s: np.ndarray, demand_kw: np.ndarray,
@@ -145,13 +156,18 @@ class Reward:
     kinetic_soc_per_mps2: float = 0.0
     # trip_range_aware: s0 is 0 on a trip the battery covers (the caller says which).
     range_aware: bool = False
+    # electric_baseline: the vehicle whose electric drive prices each step's baseline (the
+    # caller passes the steps' cycle power); None = off.
+    baseline_veh: Vehicle | None = None
 
     def __call__(self, prev: np.ndarray, rows: np.ndarray, cycle_mps: np.ndarray,
                  dt_s: np.ndarray, soc_ref: np.ndarray | None = None,
-                 covered: np.ndarray | None = None) -> np.ndarray:
+                 covered: np.ndarray | None = None,
+                 demand_kw: np.ndarray | None = None) -> np.ndarray:
         """Rewards of the steps from rows `prev` to rows `rows` (B, N_SIGNALS); `soc_ref` (B,)
         is the trip reference at each step's start (soc_ref "trip" only), `covered` (B,) whether
-        the battery covers each step's trip (trip_range_aware only)."""
+        the battery covers each step's trip (trip_range_aware only), `demand_kw` (B,) each
+        step's cycle power (electric_baseline only)."""
         c = self.coeffs
         miss_mps = np.abs(cycle_mps - rows[:, P.MPS_ACH])
         penalty = c["a2"] * (miss_mps > c["speed_tol_mps"]) + c["a2_per_mps"] * miss_mps
@@ -161,6 +177,10 @@ class Reward:
             return -c["a1"] * drawn_kw * dt_s - c["a3"] * low_soc - penalty
         s = self.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], covered)
         equivalent_kw = rows[:, P.FC_KW_IN] + s * rows[:, P.ESS_KW_OUT]
+        if self.baseline_veh is not None:
+            if demand_kw is None:
+                raise HevRlError("reward.electric_baseline needs each step's cycle power")
+            equivalent_kw = equivalent_kw - s * electric_battery_kw(self.baseline_veh, demand_kw)
         return -c["a1"] * equivalent_kw * dt_s - penalty
 
     def equivalence(self, soc: np.ndarray, soc_ref: np.ndarray | None = None,
@@ -239,8 +259,12 @@ def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: floa
     if range_aware and not trip:
         raise HevRlError("reward.trip_range_aware=true: prices a trip the battery covers, needs "
                          "reward.soc_ref=trip")
+    baseline = reward_cfg.get("electric_baseline", False) if kind == "equivalent_fuel" \
+        else False
+    if not isinstance(baseline, bool):
+        raise HevRlError(f"reward.electric_baseline={baseline!r}: allowed true, false")
     return Reward(kind, coeffs, max(veh.max_soc - veh.min_soc, 1e-9), trip, end_soc,
-                  float(kinetic_soc(veh, 1.0, kinetic)), range_aware)
+                  float(kinetic_soc(veh, 1.0, kinetic)), range_aware, veh if baseline else None)
 
 
 def fit_equivalence_factor(veh: Vehicle, cyc: Cycle, init_soc: float, soc_ref: float,

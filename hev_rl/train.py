@@ -28,7 +28,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from hev_rl import runs
-from hev_rl.agent.ddpg import DDPG
+from hev_rl.agent.ddpg import DDPG, TIE_BREAK_NEEDS_CAP
 from hev_rl.agent.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 from hev_rl.agent.replay import PrioritizedReplayBuffer, ReplayBuffer
 from hev_rl.checkpoint import load_checkpoint, save_checkpoint, to_numpy
@@ -115,6 +115,12 @@ def check_train_config(cfg: DictConfig) -> None:
         # 0 is a one-step (bandit) critic: right when the reward already prices the future
         # (the equivalent-fuel reward's battery term).
         raise HevRlError(f"agent.gamma={a.gamma}: must be in [0, 1]")
+    tie = a.get("tie_break_weight", 0.0)
+    if isinstance(tie, bool) or not isinstance(tie, (int, float)) or tie < 0:
+        raise HevRlError(f"agent.tie_break_weight={tie!r}: must be a number >= 0 (0 = off)")
+    if cfg.reward.get("electric_baseline", False) and a.gamma != 0:
+        raise HevRlError(f"reward.electric_baseline=true needs agent.gamma=0 (not {a.gamma}): "
+                         "with gamma > 0 a state-only reward term moves the optimum")
     if not 0 < a.tau <= 1:
         raise HevRlError(f"agent.tau={a.tau}: must be in (0, 1]")
     if not 0 <= a.critic_dropout < 1:
@@ -211,7 +217,9 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     torch.manual_seed(int(cfg.seed))
     buffer_seed, noise_seed, env_seed, start_seed = np.random.SeedSequence(int(cfg.seed)).spawn(4)
     obs_dim = env.observation_space.shape[0]
-    agent = DDPG(obs_dim, ACT_DIM, cfg.agent)
+    if cfg.agent.tie_break_weight and env.action_cap is None:
+        raise HevRlError(TIE_BREAK_NEEDS_CAP)
+    agent = DDPG(obs_dim, ACT_DIM, cfg.agent, action_cap=env.action_cap)
     buffer = make_buffer(cfg.agent, obs_dim, buffer_seed)
     noise_rng = np.random.default_rng(noise_seed)
     noise = make_noise(cfg.agent, noise_rng)

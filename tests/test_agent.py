@@ -96,6 +96,9 @@ def test_flattened_parameters_stay_the_modules_own():
     ["gamma=0.0", "critic_dropout_input=false", "action_prior_weight=0"],
     [],  # the paper's: dropout on the inputs too, the prior toward engine-off, gamma 0.95
     ["target_dropout=true", "grad_clip=0.05"],
+    # experiment=trip's: the tie-breaker above the cap read from feature 2 (half the batch's
+    # actions lie above it)
+    ["gamma=0.0", "critic_dropout_input=false", "action_prior_weight=0", "tie_break_weight=0.5"],
 ])
 def test_explicit_gradients_are_autograds_to_the_bit(agent_cfg, overrides):
     """The update's hand-written backward (hev_rl/agent/networks.py) against autograd on the
@@ -107,7 +110,7 @@ def test_explicit_gradients_are_autograds_to_the_bit(agent_cfg, overrides):
     runs = []
     for explicit in (True, False):
         torch.manual_seed(7)
-        agent = DDPG(4, 1, cfg, explicit_gradients=explicit)
+        agent = DDPG(4, 1, cfg, explicit_gradients=explicit, action_cap=(2, 0.1))
         assert agent.explicit_gradients is explicit
         rng = np.random.default_rng(7)
         outs = []

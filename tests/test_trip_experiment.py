@@ -87,9 +87,10 @@ def test_the_trip_soc_observation_is_the_soc_around_the_falling_reference():
 
 
 def test_the_trip_reward_by_hand():
-    """Each step's reward is -(fuel + s x battery) dt with s from the SOC and the trip reference
-    at the step's start (s0 on every trip: the price of a trip the battery covers,
-    reward.trip_range_aware, is tests/test_trip_range.py's)."""
+    """Each step's reward is -(fuel + s x (battery - its electric estimate)) dt with s from the
+    SOC and the trip reference at the step's start (s0 on every trip: the price of a trip the
+    battery covers, reward.trip_range_aware, is tests/test_trip_range.py's; the baseline,
+    reward.electric_baseline, tests/test_electric_baseline.py's)."""
     cfg = _trip_cfg("reward.trip_range_aware=false")
     env = _env(cfg)
     veh = env.vehicle
@@ -109,7 +110,12 @@ def test_the_trip_reward_by_hand():
     reference = start + (end_soc - start) * distance_m[i - 1] / distance_m[-1]
     s = s0 + c.soc_feedback * (reference - t[i - 1, P.SOC]) / (veh.max_soc - veh.min_soc)
     dt = np.diff(cyc.time_s[: len(t)])
-    expected = -c.a1 * (t[i, P.FC_KW_IN] + s * t[i, P.ESS_KW_OUT]) * dt
+    assert c.electric_baseline  # the preset's
+    demand_kw = env.runs.demand_kw[0][i]
+    one_way = veh.mc_peak_eff * veh.kernel.ess_eff_sqrt
+    electric_kw = (np.where(demand_kw > 0, demand_kw / one_way, demand_kw * one_way)
+                   + veh.aux_in_kw / veh.kernel.ess_eff_sqrt)
+    expected = -c.a1 * (t[i, P.FC_KW_IN] + s * (t[i, P.ESS_KW_OUT] - electric_kw)) * dt
     np.testing.assert_allclose(rewards, expected, rtol=1e-9, atol=1e-9)
     assert t[1:, P.FC_KW_IN].max() > 1.0 and np.ptp(s) > 0  # both terms and the feedback at work
 
@@ -119,7 +125,10 @@ def test_an_offset_reference_starts_off_the_soc_in_reward_and_observation_alike(
     both the SOC feature and the reward's s read that line; without the option, on the line."""
     from hev_rl.train import episode_start
 
-    cfg = _trip_cfg("train.trip_ref_spread=0.1", "reward.trip_range_aware=false")
+    # The baseline off: the reward by hand is -(fuel + s x battery) dt (with the baseline:
+    # test_the_trip_reward_by_hand).
+    cfg = _trip_cfg("train.trip_ref_spread=0.1", "reward.trip_range_aware=false",
+                    "reward.electric_baseline=false")
     env = _env(cfg)
     veh, c = env.vehicle, cfg.reward
     end_soc = veh.min_soc + c.trip_end_soc_margin

@@ -16,8 +16,12 @@ from hev_rl.reward import battery_covers_trip, trip_electric_kwh
 from hev_rl.sim import physics as P
 from hev_rl.simulate import resolve_vehicle
 
-RANGE = ("reward.trip_range_aware=true", "env.observe_trip_range=true")
-NO_RANGE = ("reward.trip_range_aware=false", "env.observe_trip_range=false")
+# The baseline (reward.electric_baseline, tests/test_electric_baseline.py) off, so that the
+# rewards by hand are the price of the battery alone.
+RANGE = ("reward.trip_range_aware=true", "env.observe_trip_range=true",
+         "reward.electric_baseline=false")
+NO_RANGE = ("reward.trip_range_aware=false", "env.observe_trip_range=false",
+            "reward.electric_baseline=false")
 
 
 def _env(vehicle: str, cycle: str, *overrides: str) -> PowerSplitEnv:

@@ -41,6 +41,12 @@ grad_clip: null           # max gradient norm, or null
 # engine on at a sliver of load (10-20 % efficiency). 0 is plain DDPG.
 action_prior_weight: 0.05
 action_prior: -1.0
+# A tie-breaker among actions the env applies alike: with env.action_map engine_kw every u above
+# demand / fc_max_kw gives the same engine power (capped at the step's demand), so Q is flat in u
+# there and the actor gets no gradient; this pulls such a u down to that cap (weight x the squared
+# excess; 0 at or below the cap, so it moves no action that changes what the engine gives). From
+# the cap, Q's own slope decides. Needs env.observe_demand (the cap is read from it). 0 = off.
+tie_break_weight: 0.0
 noise:
   type: gaussian          # gaussian | ou (Ornstein-Uhlenbeck)
   sigma: 0.3              # wide enough that the critic sees what running the engine costs

@@ -71,6 +71,13 @@ reward:
   # hold the SOC nearer the line and lose 3-5 % of fuel on the Prius; k 2-3 let the SOC end
   # 0.02 above DP's on the mixed trip at s0 0.88).
   soc_feedback: 4.0
+  # The critic fits each step's reward less its price driven electrically (a function of the
+  # state alone, so no step's best action moves): what the split changes, a few units, instead
+  # of the whole price of the demand, 0-150. At a 0.5 kW step an engine step costs 0.3 units more
+  # than the electric one, below the error of a critic fitting the whole price; with this the
+  # i3's policies burn DP's fuel in 5 of 6 cells (2 of 6 without), 29 of 30 cells in all (26
+  # without): scripts/results/bench_trips.txt, docs/trips.md (fifth round).
+  electric_baseline: true
 
 agent:
   # As experiment=cs: the equivalent-fuel reward prices the battery's charge at each step, so a

@@ -49,13 +49,32 @@ def polyak_update(online: list[torch.Tensor], target: list[torch.Tensor], tau: f
     torch._foreach_lerp_(target, online, tau)
 
 
+TIE_BREAK_NEEDS_CAP = ("agent.tie_break_weight > 0 pulls an action down to the least one applied "
+                       "alike: it needs env.action_map=engine_kw and env.observe_demand=true "
+                       "(where that action is read)")
+
+
+def tie_break_excess(policy_u: torch.Tensor, obs: torch.Tensor,
+                     action_cap: tuple[int, float]) -> torch.Tensor:
+    """How far each action lies above the least action that does the same (0 at or below it):
+    `action_cap` = (i, factor) says that an action u above factor x obs[:, i] is applied as that
+    cap (the engine_kw map: the engine capped at the step's demand, `PowerSplitEnv.action_cap`)."""
+    index, factor = action_cap
+    cap_u = factor * obs[:, index:index + 1]
+    return torch.clamp(policy_u - cap_u, min=0.0)
+
+
 class DDPG:
-    def __init__(self, obs_dim: int, act_dim: int, cfg: Any, explicit_gradients: bool = True):
+    def __init__(self, obs_dim: int, act_dim: int, cfg: Any, explicit_gradients: bool = True,
+                 action_cap: tuple[int, float] | None = None):
         """`explicit_gradients`: one critic without actor search (every preset) takes its
         gradients from the networks' explicit backward (hev_rl/agent/networks.py), autograd's
         to the bit and ~25 % faster (scripts/bench_update.py), in every update whose smoothing
         spread is 0. False, twin critics, the search or a smoothing spread above 0 use autograd
-        (the reference the explicit path is tested against)."""
+        (the reference the explicit path is tested against).
+
+        `action_cap` (agent.tie_break_weight > 0 needs it): where in the observation the action
+        above which every action is applied alike is read (`tie_break_excess`)."""
         self.gamma = float(cfg.gamma)
         self.tau = float(cfg.tau)
         self.reward_scale = float(cfg.reward_scale)
@@ -63,6 +82,9 @@ class DDPG:
         self.mc_samples = int(cfg.mc_samples)
         self.action_prior_weight = float(cfg.action_prior_weight)
         self.action_prior = float(cfg.action_prior)
+        self.tie_break_weight = float(cfg.get("tie_break_weight", 0.0))
+        # Needed by `update` only (an agent loaded to act has none).
+        self.action_cap = action_cap
         self.target_dropout = bool(cfg.target_dropout)
         self.search_points = int(cfg.actor_search_points)
         self.smoothing_sigma = float(cfg.actor_smoothing_sigma)
@@ -130,6 +152,8 @@ class DDPG:
         """One gradient step of critic and actor on `batch`; returns TD errors and losses.
         `progress` (the share of training done, in [0, 1]) sets an annealed smoothing spread."""
         sigma = self.smoothing_sigma_at(progress) if self.smoothing_sigma > 0 else 0.0
+        if self.tie_break_weight and self.action_cap is None:
+            raise HevRlError(TIE_BREAK_NEEDS_CAP)
         obs = torch.as_tensor(batch.obs)
         action = torch.as_tensor(batch.action)
         reward = torch.as_tensor(batch.reward) * self.reward_scale
@@ -184,6 +208,10 @@ class DDPG:
             # a tie-breaker toward the prior action (engine off), see conf/agent/ddpg.yaml
             actor_loss = actor_loss + self.action_prior_weight * (
                 policy_u - self.action_prior).pow(2).mean()
+        if self.tie_break_weight:
+            # among actions applied alike, the least (see conf/agent/ddpg.yaml)
+            actor_loss = actor_loss + self.tie_break_weight * tie_break_excess(
+                policy_u, obs, self.action_cap).pow(2).mean()
         self.actor_opt.step(self._gradients(actor_loss, self._actor_params))
 
         polyak_update(self._polyak_online, self._polyak_target, self.tau)
@@ -227,6 +255,13 @@ class DDPG:
             actor_loss = actor_loss + self.action_prior_weight * offset.pow(2).mean()
             scale = torch.full((), self.action_prior_weight).expand(policy_u.shape)
             grad_u = grad_u + (scale / policy_u.numel()) * (2.0 * offset)
+        if self.tie_break_weight:
+            # among actions applied alike, the least (see conf/agent/ddpg.yaml); clamp's
+            # backward passes the gradient where the excess is positive, and it is 0 elsewhere
+            excess = tie_break_excess(policy_u, obs, self.action_cap)
+            actor_loss = actor_loss + self.tie_break_weight * excess.pow(2).mean()
+            scale = torch.full((), self.tie_break_weight).expand(policy_u.shape)
+            grad_u = grad_u + (scale / policy_u.numel()) * (2.0 * excess)
         self.actor_opt.step(self._clipped(self.actor.param_grads(actor_tape, grad_u)))
         return error, critic_loss, actor_loss
 
