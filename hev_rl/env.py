@@ -432,8 +432,11 @@ class _Runs:
         """Advance every run one step; returns rewards, truncation flags, engine shares."""
         n = self.n_runs
         u = np.reshape(u, n)
-        if self.cfg["action_map"] == "engine_kw":
+        # The cycle power of the step about to be taken, for the map and the reward's baseline.
+        demand = None
+        if self.cfg["action_map"] == "engine_kw" or self.reward.baseline_veh is not None:
             demand = np.array([self.demand_kw[b][self.index[b] + 1] for b in range(n)])
+        if self.cfg["action_map"] == "engine_kw":
             share = engine_kw_share(u, self.veh.fc_max_kw, demand, float(self.cfg["a_max"]))
             if self.engine_min_kw:
                 # Engine off where it would give less than its least useful output (the share
@@ -468,9 +471,7 @@ class _Runs:
         if self.reward.trip:  # the reference at each step's start, as the feedback reads it
             soc_ref = np.array([self.trip_reference(b, int(self.index[b]) - 1) for b in range(n)])
         covered = self.trip_covered if self.reward.range_aware else None
-        step_kw = None
-        if self.reward.baseline_veh is not None:
-            step_kw = np.array([self.demand_kw[b][self.index[b]] for b in range(n)])
+        step_kw = demand if self.reward.baseline_veh is not None else None
         return self.reward(prev, rows, mps, dt, soc_ref, covered, step_kw), truncated, share
 
     def state(self, b: int) -> dict[str, Any]:

@@ -195,7 +195,7 @@ MUTANTS = [
            "equivalent_kw - s * electric_battery_kw", "equivalent_kw - electric_battery_kw",
            ("tests/test_trip_experiment.py",), "the baseline's battery kW not priced at s"),
     Mutant("baseline_next_step_demand", "hev_rl/env.py",
-           "step_kw = np.array([self.demand_kw[b][self.index[b]] for b in range(n)])",
+           "step_kw = demand if self.reward.baseline_veh is not None else None",
            "step_kw = np.array([self.demand_kw[b][min(self.index[b] + 1, len(self.demand_kw[b])"
            " - 1)] for b in range(n)])", ("tests/test_trip_experiment.py",),
            "the baseline read at the next step's cycle power"),
