@@ -160,7 +160,8 @@ def compose(config_name: str, overrides: Sequence[str] = ()) -> DictConfig:
     except (HydraException, OmegaConfBaseException) as exc:
         raise HevRlError(_one_line(exc)) from None
     check_types(OmegaConf.to_container(cfg),
-                _defaults_of(str(conf_dir()), config_name, tuple(selections)))
+                _defaults_of(str(conf_dir()), config_name, tuple(selections)),
+                base=_defaults_of(str(conf_dir()), config_name, ()))
     return cfg
 
 
@@ -204,21 +205,27 @@ def _fits(value: Any, default: Any) -> bool:
     return True
 
 
-def check_types(values: Any, defaults: Any, path: str = "") -> None:
+_ABSENT = object()
+
+
+def check_types(values: Any, defaults: Any, path: str = "", base: Any = _ABSENT) -> None:
     """Every value has its default's type: `seed=abc` or `train.progress=yes` are refused here,
     with the key and what it takes, instead of failing deep in a run.
 
     Keys whose default is null or a string take several kinds of value (init_soc: null, a number
     or "cs"; strategy: "rule" or a number): the code that reads them checks them. List items are
     checked against the default's first item; keys the defaults lack (FASTSim vehicle parameters,
-    added with `vehicle.<param>=V`) are checked where they are used.
+    added with `vehicle.<param>=V`) are checked where they are used. `base` is the defaults
+    without any group chosen: a key null there (an option off) takes null back wherever a
+    preset sets it (`experiment=trip agent.switch_action=null`).
     """
     if isinstance(defaults, dict) and isinstance(values, dict):
         for key, default in defaults.items():
             if key in values:
-                check_types(values[key], default, f"{path}.{key}" if path else str(key))
+                sub = base.get(key, _ABSENT) if isinstance(base, dict) else _ABSENT
+                check_types(values[key], default, f"{path}.{key}" if path else str(key), sub)
         return
-    if defaults is None or isinstance(defaults, str):
+    if defaults is None or isinstance(defaults, str) or (values is None and base is None):
         return
     if not _fits(values, defaults):
         kind = "allowed true, false" if isinstance(defaults, bool) else f"must be {_kind(defaults)}"

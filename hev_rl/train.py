@@ -133,6 +133,11 @@ def check_train_config(cfg: DictConfig) -> None:
             and a.actor_search_points != 1):
         raise HevRlError(f"agent.actor_search_points={a.actor_search_points!r}: must be 0 (off) "
                          "or an integer >= 2")
+    switch = a.get("switch_action")
+    if switch is not None and not (isinstance(switch, (int, float)) and not isinstance(switch, bool)
+                                   and -1 <= switch <= 1):
+        raise HevRlError(f"agent.switch_action={switch!r}: must be null (off) or an action in "
+                         "[-1, 1] (-1: engine off)")
     if a.actor_smoothing_sigma < 0:
         raise HevRlError(f"agent.actor_smoothing_sigma={a.actor_smoothing_sigma}: must be >= 0 "
                          "(0: off)")

@@ -216,6 +216,26 @@ MUTANTS = [
            "return index, float(self.cfg[\"a_max\"]) * (veh.fc_max_kw + veh.mc_max_kw) / veh.fc_max_kw",
            "return index, 1.0", ("tests/test_tie_break.py",),
            "the cap read as the demand feature itself (demand / (fc_max + mc_max))"),
+    Mutant("switch_sign_flipped", "hev_rl/agent/ddpg.py",
+           "better = self._q_numpy(obs, alt) > self._q_numpy(obs, u)",
+           "better = self._q_numpy(obs, alt) < self._q_numpy(obs, u)",
+           ("tests/test_switch_action.py",), "the switch taken where the critic rates it lower"),
+    Mutant("switch_stale_critic", "hev_rl/agent/networks.py",
+           "        weights = [(layer.weight.detach().numpy(), layer.bias.detach().numpy())\n"
+           "                   for layer in self.layers]\n\n        def q(",
+           "        weights = [(layer.weight.detach().numpy().copy(), layer.bias.detach().numpy()"
+           ".copy())\n                   for layer in self.layers]\n\n        def q(",
+           ("tests/test_switch_action.py",), "the switch reading the critic's initial weights"),
+    Mutant("switch_no_check", "hev_rl/train.py",
+           "    if switch is not None and not (",
+           "    if False and not (",
+           ("tests/test_switch_action.py",), "no check of agent.switch_action"),
+    Mutant("config_null_refused", "hev_rl/config.py",
+           " or (values is None and base is None):", ":",
+           ("tests/test_switch_action.py",), "a preset's number not turned back off with null"),
+    Mutant("config_null_anywhere", "hev_rl/config.py",
+           " or (values is None and base is None):", " or values is None:",
+           ("tests/test_switch_action.py",), "null taken for a key that is never null"),
 ]
 
 

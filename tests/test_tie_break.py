@@ -67,9 +67,11 @@ def test_the_excess_by_hand():
 
 
 def _train(weight: float, cap: float, updates: int) -> DDPG:
-    """A one-step agent on random rewards, every state's cap at `cap` (feature 2)."""
+    """A one-step agent on random rewards, every state's cap at `cap` (feature 2); the trip
+    preset's switch off, so that `act` is the actor's."""
     cfg = OmegaConf.merge(compose("train", ["experiment=trip"]).agent,
-                          OmegaConf.from_dotlist([f"tie_break_weight={weight}"]))
+                          OmegaConf.from_dotlist([f"tie_break_weight={weight}",
+                                                  "switch_action=null"]))
     torch.manual_seed(0)
     agent = DDPG(3, 1, cfg, action_cap=(2, 1.0))
     rng = np.random.default_rng(0)

@@ -23,6 +23,10 @@ actor_smoothing_samples: 4
 # to 0 there (a wide spread early, to cross the engine on/off jump; none at the end, so that the
 # final policy is fitted to Q itself rather than to its average over a spread).
 actor_smoothing_decay_until: null
+# A number in [-1, 1], or null (off): the policy takes this action wherever the critic's mean
+# estimate rates it above the actor's, in training and in evaluation (with env.action_map
+# engine_kw, -1 is engine off: the one on/off decision the actor's gradient cannot cross).
+switch_action: null
 mc_samples: 20            # stochastic critic passes for the Q mean and spread at evaluation
 gamma: 0.95               # short horizon: in this problem a bad split costs at once (fuel,
                           # or a speed miss when the battery is empty); measured more stable

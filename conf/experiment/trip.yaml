@@ -76,7 +76,7 @@ reward:
   # of the whole price of the demand, 0-150. At a 0.5 kW step an engine step costs 0.3 units more
   # than the electric one, below the error of a critic fitting the whole price; with this the
   # i3's policies burn DP's fuel in 5 of 6 cells (2 of 6 without), 29 of 30 cells in all (26
-  # without): scripts/results/bench_trips.txt, docs/trips.md (fifth round).
+  # without): scripts/results/bench_trips_round5.txt, docs/trips.md (fifth round).
   electric_baseline: true
 
 agent:
@@ -85,6 +85,13 @@ agent:
   gamma: 0.0
   critic_dropout_input: false
   action_prior_weight: 0.0
+  # Engine off (u = -1) wherever the critic rates it above the actor's action, in training and
+  # in evaluation: the actor, a smooth function of the state, ended a launch step 0.03 on the
+  # engine-on side of the switch (i3 s0, mixed trip: one 1 kW step, 0.83 Wh over DP) where the
+  # critic ranked off 1.5 units better. With it 30 of 30 cells (29 without); 17 of the 18 Prius,
+  # C-Max and Sonata cells 0.01-1.25 points of DP nearer it, one 0.2 further (bench_trips.txt,
+  # docs/trips.md, sixth round).
+  switch_action: -1.0
   # One WLTP-C3 of uniform actions before learning, so the critic sees engine-on everywhere.
   learning_starts: 1800
   noise:

@@ -27,6 +27,16 @@ Options beyond the paper (conf/agent/ddpg.yaml; all off by default):
                        across the jump, so the gradient can carry the actor over it. Measured
                        at 0.3 on experiment=cs: 69/75 benchmark cells against 71/75 without
                        (scripts/results/bench_cs_smooth.txt), so it is off there.
+  switch_action        a number in [-1, 1] (null: off): where the critic's mean estimate rates
+                       this action above the actor's, the policy takes it (in training and in
+                       evaluation). With the engine_kw map, -1 is engine off. Engine on and off
+                       are two regions of u with a jump in Q between them; the actor is a
+                       smooth function of the state, and where neighbouring states want the
+                       engine it can end a little on the wrong side of the switch, which its
+                       gradient cannot cross (docs/trips.md); the switch compares the two
+                       sides on the critic directly. On in experiment=trip (30/30 cells, 29
+                       without); on experiment=cs it moved the Prius's test cycles by -0.45 to
+                       +0.43 points of DP (docs/trips.md), so it is off there.
 """
 
 from __future__ import annotations
@@ -129,6 +139,9 @@ class DDPG:
         self._polyak_target = [target_flat[:n_actor], target_flat[n_actor:]]
         # numpy views of the live (flattened) actor weights: taken after the flattening.
         self._act_numpy = self.actor.numpy_policy()
+        switch = cfg.get("switch_action")
+        self.switch_action = None if switch is None else float(switch)
+        self._q_numpy = self.critic.numpy_q()
         self.act_dim = int(act_dim)
         # Smoothing needs autograd only while its spread is above 0 (see `update`).
         self.explicit_gradients = (bool(explicit_gradients) and len(self.critics) == 1
@@ -137,8 +150,15 @@ class DDPG:
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic action u for a batch (or one) of observations (the actor has no
-        dropout or normalisation, so it needs no eval mode)."""
-        return self._act_numpy(np.atleast_2d(obs))
+        dropout or normalisation, so it needs no eval mode); with agent.switch_action, that
+        action wherever the critic's mean estimate rates it above the actor's."""
+        obs = np.atleast_2d(obs)
+        u = self._act_numpy(obs)
+        if self.switch_action is None:
+            return u
+        alt = np.full_like(u, self.switch_action)
+        better = self._q_numpy(obs, alt) > self._q_numpy(obs, u)
+        return np.where(better[:, None], alt, u)
 
     def smoothing_sigma_at(self, progress: float) -> float:
         """The actor-smoothing spread at this share of training (actor_smoothing_decay_until:

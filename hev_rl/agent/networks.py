@@ -187,6 +187,22 @@ class Critic(nn.Module):
             tape.outputs.append(x)
         return x.squeeze(-1), tape
 
+    def numpy_q(self):
+        """The mean-weight estimate (dropout off) in numpy, on views of the live parameters, as
+        `Actor.numpy_policy`: (obs (n, d), u (n, a)) -> Q (n,)."""
+        weights = [(layer.weight.detach().numpy(), layer.bias.detach().numpy())
+                   for layer in self.layers]
+
+        def q(obs: np.ndarray, u: np.ndarray) -> np.ndarray:
+            x = np.concatenate([np.asarray(obs, dtype=np.float32),
+                                np.asarray(u, dtype=np.float32)], axis=-1)
+            for w, b in weights[:-1]:
+                x = np.maximum(x @ w.T + b, 0.0)
+            w, b = weights[-1]
+            return (x @ w.T + b)[:, 0]
+
+        return q
+
     def param_grads(self, tape: Tape, grad_q: torch.Tensor) -> list[torch.Tensor]:
         """Gradients of the parameters from the loss's gradient with respect to Q (n,)."""
         return backward(self._wb, tape, grad_q.unsqueeze(-1))[0]
