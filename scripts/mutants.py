@@ -221,10 +221,9 @@ MUTANTS = [
            "better = self._q_numpy(obs, alt) < self._q_numpy(obs, u)",
            ("tests/test_switch_action.py",), "the switch taken where the critic rates it lower"),
     Mutant("switch_stale_critic", "hev_rl/agent/networks.py",
-           "        weights = [(layer.weight.detach().numpy(), layer.bias.detach().numpy())\n"
-           "                   for layer in self.layers]\n\n        def q(",
-           "        weights = [(layer.weight.detach().numpy().copy(), layer.bias.detach().numpy()"
-           ".copy())\n                   for layer in self.layers]\n\n        def q(",
+           "        weights = _numpy_weights(self.layers)\n\n        def q(",
+           "        weights = [(w.copy(), b.copy()) for w, b in _numpy_weights(self.layers)]"
+           "\n\n        def q(",
            ("tests/test_switch_action.py",), "the switch reading the critic's initial weights"),
     Mutant("switch_no_check", "hev_rl/train.py",
            "    if switch is not None and not (",

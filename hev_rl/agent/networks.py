@@ -29,6 +29,19 @@ def _weights(layers: nn.ModuleList) -> list[tuple[nn.Parameter, nn.Parameter]]:
     return [(layer.weight, layer.bias) for layer in layers]
 
 
+def _numpy_weights(layers: nn.ModuleList) -> list[tuple[np.ndarray, np.ndarray]]:
+    """numpy views of each layer's (weight, bias): they follow in-place updates and loads."""
+    return [(layer.weight.detach().numpy(), layer.bias.detach().numpy()) for layer in layers]
+
+
+def _numpy_relu_stack(weights: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarray:
+    """ReLU hidden layers, linear last layer (the output's activation is the caller's)."""
+    for w, b in weights[:-1]:
+        x = np.maximum(x @ w.T + b, 0.0)
+    w, b = weights[-1]
+    return x @ w.T + b
+
+
 class Actor(nn.Module):
     """obs -> u in [-1, 1]: ReLU hidden layers, tanh output."""
 
@@ -67,15 +80,10 @@ class Actor(nn.Module):
         """The same forward pass in numpy, on views of the live parameters (the optimiser
         updates them in place, so the views stay current). Acting one step at a time, torch's
         per-call overhead is ten times the arithmetic."""
-        weights = [(layer.weight.detach().numpy(), layer.bias.detach().numpy())
-                   for layer in self.layers]
+        weights = _numpy_weights(self.layers)
 
         def act(obs: np.ndarray) -> np.ndarray:
-            x = np.asarray(obs, dtype=np.float32)
-            for w, b in weights[:-1]:
-                x = np.maximum(x @ w.T + b, 0.0)
-            w, b = weights[-1]
-            return np.tanh(x @ w.T + b)
+            return np.tanh(_numpy_relu_stack(weights, np.asarray(obs, dtype=np.float32)))
 
         return act
 
@@ -190,16 +198,12 @@ class Critic(nn.Module):
     def numpy_q(self):
         """The mean-weight estimate (dropout off) in numpy, on views of the live parameters, as
         `Actor.numpy_policy`: (obs (n, d), u (n, a)) -> Q (n,)."""
-        weights = [(layer.weight.detach().numpy(), layer.bias.detach().numpy())
-                   for layer in self.layers]
+        weights = _numpy_weights(self.layers)
 
         def q(obs: np.ndarray, u: np.ndarray) -> np.ndarray:
             x = np.concatenate([np.asarray(obs, dtype=np.float32),
                                 np.asarray(u, dtype=np.float32)], axis=-1)
-            for w, b in weights[:-1]:
-                x = np.maximum(x @ w.T + b, 0.0)
-            w, b = weights[-1]
-            return (x @ w.T + b)[:, 0]
+            return _numpy_relu_stack(weights, x)[:, 0]
 
         return q
 
