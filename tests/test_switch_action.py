@@ -14,7 +14,7 @@ from hev_rl.agent.ddpg import DDPG
 from hev_rl.agent.replay import Batch
 from hev_rl.config import compose
 from hev_rl.errors import HevRlError
-from hev_rl.train import check_train_config
+from hev_rl.train import check_train_config, exploration_action
 
 OBS_DIM = 6
 
@@ -110,3 +110,18 @@ def test_the_trip_presets_switch_can_be_turned_off_at_the_command_line():
         compose("train", ["experiment=trip", "agent.gamma=null"])
     with pytest.raises(HevRlError, match=r"agent\.switch_action='abc': must be a number"):
         compose("train", ["experiment=trip", "agent.switch_action=abc"])
+
+
+def test_training_explores_around_the_switched_action():
+    """The training loop's action is the switched policy's plus noise (with no noise: exactly
+    it), so the critic learns from the policy that is evaluated."""
+    agent = _agent(-1.0)
+    obs = _obs()
+    acted = agent.act(obs)[:, 0]
+    switched = np.flatnonzero(acted == -1.0)
+    kept = np.flatnonzero(acted != -1.0)
+    assert len(switched) and len(kept)
+    rng = np.random.default_rng(0)
+    for i in (*switched[:5], *kept[:5]):
+        u = exploration_action(agent, obs[i], lambda: np.zeros(1), rng, 0.0, warm_up=False)
+        assert u[0] == pytest.approx(acted[i], abs=1e-6)

@@ -88,9 +88,9 @@ agent:
   # Engine off (u = -1) wherever the critic rates it above the actor's action, in training and
   # in evaluation: the actor, a smooth function of the state, ended a launch step 0.03 on the
   # engine-on side of the switch (i3 s0, mixed trip: one 1 kW step, 0.83 Wh over DP) where the
-  # critic ranked off 1.5 units better. With it 30 of 30 cells (29 without); 17 of the 18 Prius,
-  # C-Max and Sonata cells 0.01-1.25 points of DP nearer it, one 0.2 further (bench_trips.txt,
-  # docs/trips.md, sixth round).
+  # critic ranked off 1.5 units better. With it 30 of 30 cells, 25 without on the same machine;
+  # 16 of the 18 Prius, C-Max and Sonata cells 0.01-1.1 points of DP nearer it, two 0.25 and
+  # 0.52 further (bench_trips.txt, bench_trips_noswitch.txt, docs/trips.md, sixth round).
   switch_action: -1.0
   # One WLTP-C3 of uniform actions before learning, so the critic sees engine-on everywhere.
   learning_starts: 1800

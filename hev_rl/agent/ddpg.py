@@ -34,8 +34,8 @@ Options beyond the paper (conf/agent/ddpg.yaml; all off by default):
                        smooth function of the state, and where neighbouring states want the
                        engine it can end a little on the wrong side of the switch, which its
                        gradient cannot cross (docs/trips.md); the switch compares the two
-                       sides on the critic directly. On in experiment=trip (30/30 cells, 29
-                       without); on experiment=cs it moved the Prius's test cycles by -0.45 to
+                       sides on the critic directly. On in experiment=trip (30/30 cells, 25
+                       without on the same machine); on experiment=cs it moved the Prius's test cycles by -0.45 to
                        +0.43 points of DP (docs/trips.md), so it is off there.
 """
 
