@@ -27,6 +27,10 @@ actor_smoothing_decay_until: null
 # estimate rates it above the actor's, in training and in evaluation (with env.action_map
 # engine_kw, -1 is engine off: the one on/off decision the actor's gradient cannot cross).
 switch_action: null
+# The learner's update with subnormal floats flushed to zero (the CPU's FTZ/DAZ modes): Adam's
+# moments of weights no longer trained stick at subnormals, which an x86 core computes slowly.
+# Speed only: the same weights to the bit on experiment=cs (hev_rl/agent/subnormals.py).
+flush_subnormals: true
 mc_samples: 20            # stochastic critic passes for the Q mean and spread at evaluation
 gamma: 0.95               # short horizon: in this problem a bad split costs at once (fuel,
                           # or a speed miss when the battery is empty); measured more stable

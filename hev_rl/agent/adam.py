@@ -46,12 +46,19 @@ class Adam:
         self.beta1, self.beta2 = (float(b) for b in betas)
         self.exp_avg = torch.zeros_like(self.flat)
         self.exp_avg_sq = torch.zeros_like(self.flat)
+        # A flat gradient laid out as `flat`, and a view of it per parameter: a backward pass
+        # that writes its gradients into the views (hev_rl/agent/networks.py `backward`) spares
+        # the step the copy into one tensor.
+        self.grad = torch.zeros_like(self.flat)
+        self.grad_views = [g.view_as(p) for g, p in zip(self._split(self.grad), self.params,
+                                                        strict=True)]
         self.steps = 0
 
     @torch.no_grad()
     def step(self, grads: list[torch.Tensor]) -> None:
-        """One step with the gradients of `params`, one tensor per parameter, in order."""
-        grad = flat_gradient(grads)
+        """One step with the gradients of `params`, one tensor per parameter, in order (or
+        `grad_views` itself, written by a backward pass: then they are read in place)."""
+        grad = self.grad if grads is self.grad_views else flat_gradient(grads)
         self.steps += 1
         self.exp_avg.lerp_(grad, 1.0 - self.beta1)
         self.exp_avg_sq.mul_(self.beta2)

@@ -50,6 +50,7 @@ import torch
 from hev_rl.agent.adam import Adam, flatten_parameters_
 from hev_rl.agent.networks import Actor, Critic, mc_dropout_q
 from hev_rl.agent.replay import Batch
+from hev_rl.agent.subnormals import flushed_subnormals
 from hev_rl.errors import HevRlError
 
 
@@ -146,6 +147,8 @@ class DDPG:
         # Smoothing needs autograd only while its spread is above 0 (see `update`).
         self.explicit_gradients = (bool(explicit_gradients) and len(self.critics) == 1
                                    and not self.search_points)
+        # Subnormals flushed to zero in the update (hev_rl/agent/subnormals.py): speed only.
+        self.flush_subnormals = bool(cfg.get("flush_subnormals", True))
         self.updates = 0
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -170,7 +173,13 @@ class DDPG:
 
     def update(self, batch: Batch, progress: float = 0.0) -> dict[str, Any]:
         """One gradient step of critic and actor on `batch`; returns TD errors and losses.
-        `progress` (the share of training done, in [0, 1]) sets an annealed smoothing spread."""
+        `progress` (the share of training done, in [0, 1]) sets an annealed smoothing spread.
+        With agent.flush_subnormals, subnormal floats are 0 in the step (hev_rl/agent/
+        subnormals.py)."""
+        with flushed_subnormals(self.flush_subnormals):
+            return self._update(batch, progress)
+
+    def _update(self, batch: Batch, progress: float) -> dict[str, Any]:
         sigma = self.smoothing_sigma_at(progress) if self.smoothing_sigma > 0 else 0.0
         if self.tie_break_weight and self.action_cap is None:
             raise HevRlError(TIE_BREAK_NEEDS_CAP)
@@ -260,7 +269,8 @@ class DDPG:
         error = target_q - q
         critic_loss = (weight * error.pow(2)).mean()
         grad_q = -((torch.ones(()).expand(n) / n * weight) * (2.0 * error))
-        self.critic_opt.step(self._clipped(self.critic.param_grads(tape, grad_q)))
+        self.critic_opt.step(self._clipped(
+            self.critic.param_grads(tape, grad_q, out=self.critic_opt.grad_views)))
 
         # The actor climbs the critic's mean estimate (dropout off): loss -mean(Q(s, pi(s))).
         self.critic.set_dropout(False)
@@ -282,7 +292,8 @@ class DDPG:
             actor_loss = actor_loss + self.tie_break_weight * excess.pow(2).mean()
             scale = torch.full((), self.tie_break_weight).expand(policy_u.shape)
             grad_u = grad_u + (scale / policy_u.numel()) * (2.0 * excess)
-        self.actor_opt.step(self._clipped(self.actor.param_grads(actor_tape, grad_u)))
+        self.actor_opt.step(self._clipped(
+            self.actor.param_grads(actor_tape, grad_u, out=self.actor_opt.grad_views)))
         return error, critic_loss, actor_loss
 
     @torch.no_grad()

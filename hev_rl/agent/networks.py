@@ -70,11 +70,13 @@ class Actor(nn.Module):
             tape.masks.append(None)
         return x, tape
 
-    def param_grads(self, tape: Tape, grad_u: torch.Tensor) -> list[torch.Tensor]:
+    def param_grads(self, tape: Tape, grad_u: torch.Tensor,
+                    out: list[torch.Tensor] | None = None) -> list[torch.Tensor]:
         """Gradients of the parameters from the loss's gradient with respect to the output u
-        (tanh's backward first: grad (1 - u^2), as autograd computes it)."""
+        (tanh's backward first: grad (1 - u^2), as autograd computes it); `out`: see
+        `backward`."""
         grad = torch.ops.aten.tanh_backward(grad_u, tape.outputs[-1])
-        return backward(self._wb, tape, grad)[0]
+        return backward(self._wb, tape, grad, out=out)[0]
 
     def numpy_policy(self):
         """The same forward pass in numpy, on views of the live parameters (the optimiser
@@ -110,8 +112,9 @@ class Tape(NamedTuple):
 
 
 def backward(weights: list[tuple[torch.Tensor, torch.Tensor]], tape: Tape, grad: torch.Tensor, *,
-             params: bool = True,
-             input_grad: bool = False) -> tuple[list[torch.Tensor], torch.Tensor | None]:
+             params: bool = True, input_grad: bool = False,
+             out: list[torch.Tensor] | None = None) -> tuple[list[torch.Tensor],
+                                                             torch.Tensor | None]:
     """Explicit backpropagation through a ReLU stack recorded in `tape`, from the gradient with
     respect to its last layer's pre-activation output (n, out).
 
@@ -120,18 +123,26 @@ def backward(weights: list[tuple[torch.Tensor, torch.Tensor]], tape: Tape, grad:
     op is the one torch's autograd runs for F.linear, relu and dropout (addmm's backward: grad^T
     x and grad W; relu's: threshold_backward), so the gradients are autograd's to the bit
     (tests/test_agent.py). Without the graph's bookkeeping an update is ~25 % faster: with
-    networks this small the autograd engine costs about as much as the arithmetic."""
+    networks this small the autograd engine costs about as much as the arithmetic.
+
+    `out` (with `params`): a tensor per parameter (e.g. `Adam.grad_views`) that the gradients
+    are written into, by the same kernels; the list `out` itself is returned."""
     grads: list[torch.Tensor] = []
     last = len(weights) - 1
     for k in range(last, -1, -1):
         if k < last:
             grad = torch.ops.aten.threshold_backward(grad, tape.outputs[k], 0)
-        if params:
+        if params and out is not None:
+            torch.sum(grad, 0, out=out[2 * k + 1])
+            torch.mm(grad.t(), tape.inputs[k], out=out[2 * k])
+        elif params:
             grads += [grad.sum(0), grad.t().mm(tape.inputs[k])]  # reversed below
         if k > 0 or input_grad:
             grad = grad.mm(weights[k][0])
             if tape.masks[k] is not None:
                 grad = grad * tape.masks[k]
+    if params and out is not None:
+        return out, (grad if input_grad else None)  # the list itself (Adam.step reads it in place)
     return grads[::-1], (grad if input_grad else None)
 
 
@@ -207,9 +218,11 @@ class Critic(nn.Module):
 
         return q
 
-    def param_grads(self, tape: Tape, grad_q: torch.Tensor) -> list[torch.Tensor]:
-        """Gradients of the parameters from the loss's gradient with respect to Q (n,)."""
-        return backward(self._wb, tape, grad_q.unsqueeze(-1))[0]
+    def param_grads(self, tape: Tape, grad_q: torch.Tensor,
+                    out: list[torch.Tensor] | None = None) -> list[torch.Tensor]:
+        """Gradients of the parameters from the loss's gradient with respect to Q (n,); `out`:
+        see `backward`."""
+        return backward(self._wb, tape, grad_q.unsqueeze(-1), out=out)[0]
 
     def action_grad(self, tape: Tape, grad_q: torch.Tensor, act_dim: int) -> torch.Tensor:
         """Gradient with respect to the action input (n, act_dim), from that w.r.t. Q (n,)."""
