@@ -22,6 +22,12 @@ def _row(vehicle: str, seed: int, run_dir: Path, wall_s: float, cpu_s: float) ->
             "env_steps_per_s": last.env_steps / wall_s, "updates_per_s": last.updates / wall_s}
 
 
+def preset(experiment: str) -> list[str]:
+    """The override that selects conf/experiment/<experiment>.yaml; none for "default" (the
+    paper's set-up, which has no preset)."""
+    return [] if experiment == "default" else [f"experiment={experiment}"]
+
+
 def train_timed(experiment: str, vehicle: str, seed: int, out: Path,
                 overrides: list[str]) -> dict:
     """`hev-rl train experiment=... vehicle=... seed=...` into out/runs/<vehicle>_s<seed>, with
@@ -32,7 +38,7 @@ def train_timed(experiment: str, vehicle: str, seed: int, out: Path,
     from hev_rl.train import train
 
     run_dir = run_dir_of(out, vehicle, seed)
-    cfg = compose("train", [f"experiment={experiment}", f"vehicle={vehicle}", f"seed={seed}",
+    cfg = compose("train", [*preset(experiment), f"vehicle={vehicle}", f"seed={seed}",
                             "train.progress=false", f"run_dir={run_dir}", *overrides])
     began, began_cpu = time.perf_counter(), time.process_time()
     train(cfg)
