@@ -296,7 +296,7 @@ def load_run_config(path: Path) -> DictConfig:
         saved.env.shield = "none"
     # Keys added since the run was saved: their defaults, which are the behaviour of the code
     # that wrote it (every option added since is off by default, or, as agent.flush_subnormals,
-    # changes the speed and not the result).
+    # changed the speed and, where measured, not a bit of the result).
     for group, name in (("env", "default"), ("agent", "ddpg"), ("train", "default")):
         if group in saved:
             saved[group] = OmegaConf.merge(load_group_config(group, name), saved[group])

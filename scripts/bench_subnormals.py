@@ -10,7 +10,8 @@ cores, so that whatever else loads the machine loads both alike; run it with not
 running. Prints per seed each one's wall and CPU time, the ratio flushed / IEEE, whether the
 final actor's and critic's weights are equal to the bit, and how many of the IEEE run's Adam
 first moments ended subnormal (what the flush makes 0; hev_rl/agent/subnormals.py says why they
-are slow). The last line: the median ratio over the seeds.
+are slow), and for the critic's alone the time of Adam's first op over them, IEEE and flushed.
+The last line: the median ratio over the seeds.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-
 from _bench import preset, train_timed
 
 FLOAT32_LEAST_NORMAL = float(np.finfo(np.float32).tiny)
@@ -46,6 +46,28 @@ def _subnormal_moments(state: dict) -> tuple[int, int]:
                               for m in state[opt]["exp_avg"]])
     size = np.abs(moments)
     return int(np.sum((size > 0) & (size < FLOAT32_LEAST_NORMAL))), int(moments.size)
+
+
+def _lerp_us(state: dict, flush: bool, repeats: int = 200) -> tuple[int, int, float]:
+    """(subnormal, all) of the critic's first moments in `state`, and the best time of Adam's
+    first op on them (exp_avg.lerp_(grad, 1 - beta1), a zero gradient) in microseconds."""
+    import timeit
+
+    import torch
+
+    from hev_rl.agent.subnormals import flushed_subnormals
+
+    torch.set_num_threads(1)
+    moments = torch.cat([m.reshape(-1) for m in state["critic_opt"]["exp_avg"]])
+    size = moments.abs()
+    subnormal = int(((size > 0) & (size < FLOAT32_LEAST_NORMAL)).sum())
+    zero = torch.zeros_like(moments)
+    with flushed_subnormals(flush):
+        best = min(timeit.repeat(lambda: moments.clone().lerp_(zero, 0.1), number=repeats,
+                                 repeat=5)) / repeats
+        best_clone = min(timeit.repeat(lambda: moments.clone(), number=repeats,
+                                       repeat=5)) / repeats
+    return subnormal, moments.numel(), 1e6 * (best - best_clone)
 
 
 def main() -> None:
@@ -81,11 +103,17 @@ def main() -> None:
             subnormal, moments = _subnormal_moments(states["false"])
             ratio = rows["true"]["wall_s"] / rows["false"]["wall_s"]
             ratios.append(ratio)
-            print(f"{args.experiment} {args.vehicle} s{seed}: flushed {rows['true']['wall_s']:.1f} s"
+            print(f"{args.experiment} {args.vehicle} s{seed}: flushed"
+                  f" {rows['true']['wall_s']:.1f} s"
                   f" (CPU {rows['true']['cpu_s']:.1f}), IEEE {rows['false']['wall_s']:.1f} s"
                   f" (CPU {rows['false']['cpu_s']:.1f}), ratio {ratio:.3f}; final weights equal"
                   f" to the bit: {_same_weights(states['true'], states['false'])}; IEEE run's"
                   f" subnormal first moments: {subnormal} of {moments}", flush=True)
+            critic_sub, critic_all, ieee_us = _lerp_us(states["false"], flush=False)
+            flushed_us = _lerp_us(states["false"], flush=True)[2]
+            print(f"  the IEEE run's critic: {critic_sub} of {critic_all} first moments"
+                  f" subnormal; Adam's lerp_ over them {ieee_us:.1f} us, {flushed_us:.1f} us"
+                  " flushed (best of 5 x 200, less the clone's time)", flush=True)
     print(f"median wall-time ratio flushed / IEEE over seeds {args.seeds}: "
           f"{statistics.median(ratios):.3f}")
 

@@ -3,8 +3,9 @@ agent.flush_subnormals).
 
 The mode's scope (on inside the block; outside, as it was, a caller's own choice kept), that it
 acts in DDPG.update (an Adam moment of a weight that gets no gradient, planted subnormal, is 0
-after a step with it and stays subnormal without), and that the weights come out of the same
-updates equal to the bit either way, which is the option's claim: speed only.
+after a step with it and stays subnormal without), and that moments decaying into the
+subnormals as training makes them leave every weight as IEEE arithmetic does (the option's
+claim, measured on whole trainings in scripts/results/bench_subnormals.txt).
 """
 
 from __future__ import annotations
@@ -12,10 +13,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from test_learner import OBS_DIM, make_batch, tiny_cfg  # the learner tests' helpers
 
 from hev_rl.agent.ddpg import DDPG
 from hev_rl.agent.subnormals import flushed_subnormals, flushing
-from test_learner import OBS_DIM, make_batch, tiny_cfg  # the learner tests' helpers
 
 
 def _supported() -> bool:
@@ -66,25 +67,26 @@ def test_the_mode_is_restored_when_the_block_raises():
     assert not flushing()
 
 
-def _agent_with_a_dead_unit(flush: bool) -> tuple[DDPG, list[tuple[str, tuple]]]:
-    """A small agent whose critic's first hidden unit never fires (zero weights, bias -1), so
-    that its weights get exactly zero gradient, with those weights' first Adam moments planted
-    at a subnormal (as they end after beta1 has shrunk them for long enough)."""
+def _agent_with_a_dead_unit(flush: bool, moment: float) -> DDPG:
+    """A small agent whose critic's first hidden unit never fires (weights 0.01 into it, bias
+    -100: its input never comes near 0), so that the weights into and out of it get exactly
+    zero gradient while being of the size weights have, with those weights' first Adam moments
+    planted at `moment` (and their second moments 0, as a weight never trained has them)."""
     torch.manual_seed(3)
     agent = DDPG(OBS_DIM, 1, tiny_cfg(f"agent.flush_subnormals={str(flush).lower()}",
                                       "agent.gamma=0.0"))
     first, second = agent.critic.layers[0], agent.critic.layers[1]
     with torch.no_grad():
-        first.weight[0].zero_()
-        first.bias[0] = -1.0
+        first.weight[0].fill_(0.01)
+        first.bias[0] = -100.0
     opt = agent.critic_opt
-    moments = dict(zip(("w0", "b0", "w1"), (m.view_as(p) for m, p in zip(
-        opt._split(opt.exp_avg), (first.weight, first.bias, second.weight)))))
-    dead = [("w0", (0, slice(None))), ("b0", (0,)), ("w1", (slice(None), 0))]
-    for name, where in dead:
-        moments[name][where] = STUCK
-    agent._dead_moments = [moments[name][where] for name, where in dead]
-    return agent, dead
+    params = (first.weight, first.bias, second.weight)
+    views = [m.view_as(p) for m, p in zip(opt._split(opt.exp_avg)[:3], params, strict=True)]
+    # the unit's row of the first weights, its bias, its column of the second weights
+    agent._dead_moments = [views[0][0], views[1][0:1], views[2][:, 0]]
+    for dead in agent._dead_moments:
+        dead.fill_(moment)
+    return agent
 
 
 def _dead_moments(agent: DDPG) -> np.ndarray:
@@ -96,7 +98,7 @@ def test_the_update_flushes_a_stuck_subnormal_moment_and_ieee_keeps_it(explicit)
     rng = np.random.default_rng(3)
     batch = make_batch(rng, 16)
     for flush in (True, False):
-        agent, _ = _agent_with_a_dead_unit(flush)
+        agent = _agent_with_a_dead_unit(flush, STUCK)
         agent.explicit_gradients = explicit and agent.explicit_gradients
         assert np.all(_dead_moments(agent) == np.float32(STUCK))
         agent.update(batch)
@@ -108,19 +110,24 @@ def test_the_update_flushes_a_stuck_subnormal_moment_and_ieee_keeps_it(explicit)
         assert not flushing()  # the update leaves the thread's mode as it found it
 
 
-def test_the_weights_are_the_same_to_the_bit_with_and_without_the_flush():
+def test_moments_decaying_through_the_subnormals_leave_the_weights_as_ieee_does():
+    """The mechanism as training meets it: moments of the dead unit's weights start normal
+    (1e-37) and shrink by beta1 per update, below float32's least normal after ~20 of the 60
+    updates; IEEE keeps them as subnormals, the flush makes them 0. Every weight (the dead
+    unit's included, 0.01 to 100 in size) ends equal to the bit. (A weight within ~1e-30 of 0
+    could take another last bit: the claim is measured, not guaranteed.)"""
     rng = np.random.default_rng(4)
-    batches = [make_batch(rng, 16) for _ in range(20)]
+    batches = [make_batch(rng, 16) for _ in range(60)]
     agents = {}
     for flush in (True, False):
-        agent, _ = _agent_with_a_dead_unit(flush)
+        agent = _agent_with_a_dead_unit(flush, 1e-37)
         torch.manual_seed(5)  # the same dropout masks for both
         for batch in batches:
             agent.update(batch)
         agents[flush] = agent
-    # the flush acted (the moments differ) ...
-    assert not np.array_equal(_dead_moments(agents[True]), _dead_moments(agents[False]))
-    # ... and no weight moved by it
+    ieee = _dead_moments(agents[False])
+    assert np.all((ieee > 0) & (ieee < np.finfo(np.float32).tiny))  # decayed into subnormals
+    assert np.all(_dead_moments(agents[True]) == 0.0)             # flushed
     for net in ("actor", "critic"):
         for p, q in zip(getattr(agents[True], net).parameters(),
                         getattr(agents[False], net).parameters(), strict=True):

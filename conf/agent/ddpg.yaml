@@ -29,8 +29,8 @@ actor_smoothing_decay_until: null
 switch_action: null
 # The learner's update with subnormal floats flushed to zero (the CPU's FTZ/DAZ modes): Adam's
 # moments of weights no longer trained stick at subnormals, which an x86 core computes slowly.
-# Speed only: 0.92-0.96 x the training time, the same weights to the bit on cs, trip and the
-# paper's defaults (hev_rl/agent/subnormals.py, scripts/results/bench_subnormals.txt).
+# 0.92-0.96 x the training time; the final weights equal to the bit on cs, trip and the paper's
+# defaults, as measured (hev_rl/agent/subnormals.py, scripts/results/bench_subnormals.txt).
 flush_subnormals: true
 mc_samples: 20            # stochastic critic passes for the Q mean and spread at evaluation
 gamma: 0.95               # short horizon: in this problem a bad split costs at once (fuel,

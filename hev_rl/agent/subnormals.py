@@ -4,17 +4,20 @@ Why: Adam's first moment of a weight whose gradient has gone to zero (a ReLU uni
 longer fires for any sample) shrinks by beta1 per step until it is a few times float32's
 smallest subnormal (1.4e-45), where beta1 x it rounds back to the same value: from then on it
 stays subnormal. An x86 core handles a subnormal operand or result in microcode, many times
-slower than a normal float: after three episodes of experiment=cs, 1 213 of the critic's 16 201
-first moments were subnormal, and Adam's lerp_ over them took 33 us against 7 us with them
-flushed. The backward passes meet such values too. With the CPU's flush-to-zero and
-denormals-are-zero modes on (`torch.set_flush_denormal`), they are 0 instead.
+slower than a normal float: after an experiment=cs training 2 588-3 182 of the critic's 16 201
+first moments were subnormal, and Adam's lerp_ over them took 46-47 us against 4.1-4.4 us with
+them flushed (scripts/results/bench_subnormals.txt). The backward passes meet such values
+too. With the CPU's flush-to-zero and denormals-are-zero modes on (`torch.set_flush_denormal`),
+they are 0 instead.
 
 What it changes: only values below 1.2e-38, which, added to weights of order 1e-2, change no
-bit of them. Measured side by side (scripts/bench_subnormals.py, scripts/results/
+bit of them (a weight within ~1e-30 of 0 could take another last bit: the equality is
+measured, not guaranteed). Measured side by side (scripts/bench_subnormals.py, scripts/results/
 bench_subnormals.txt): the same final weights to the bit on experiment=cs (Prius s0-2),
 experiment=trip and the paper's defaults (s0), in 0.92-0.96 x the training time. The
 mode is the calling thread's (the learner runs on one, train.torch_threads = 1) and is restored
-on leaving, so the simulator and the scoring around the update keep IEEE arithmetic.
+on leaving, so the simulator and the scoring around the update keep IEEE arithmetic. With
+train.torch_threads > 1, torch's worker threads keep IEEE arithmetic (correct, less fast).
 """
 
 from __future__ import annotations
