@@ -147,7 +147,8 @@ class DDPG:
         # Smoothing needs autograd only while its spread is above 0 (see `update`).
         self.explicit_gradients = (bool(explicit_gradients) and len(self.critics) == 1
                                    and not self.search_points)
-        # Subnormals flushed to zero in the update (hev_rl/agent/subnormals.py): speed only.
+        # Subnormals flushed to zero in the update (hev_rl/agent/subnormals.py): faster, and
+        # where measured the weights equal to the bit.
         self.flush_subnormals = bool(cfg.get("flush_subnormals", True))
         self.updates = 0
 
