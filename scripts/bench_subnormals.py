@@ -40,17 +40,21 @@ def _same_weights(a: dict, b: dict) -> bool:
                for net in ("actor", "critic") for key in a[net])
 
 
-def _subnormal_moments(state: dict) -> tuple[int, int]:
-    """(subnormal, all) first moments of both optimisers."""
-    moments = np.concatenate([m.numpy().ravel() for opt in ("actor_opt", "critic_opt")
-                              for m in state[opt]["exp_avg"]])
-    size = np.abs(moments)
-    return int(np.sum((size > 0) & (size < FLOAT32_LEAST_NORMAL))), int(moments.size)
+def _first_moments(state: dict, optimisers: tuple[str, ...]):
+    """The optimisers' Adam first moments in a checkpoint's agent state, as one flat tensor."""
+    import torch
+
+    return torch.cat([m.reshape(-1) for opt in optimisers for m in state[opt]["exp_avg"]])
 
 
-def _lerp_us(state: dict, flush: bool, repeats: int = 200) -> tuple[int, int, float]:
-    """(subnormal, all) of the critic's first moments in `state`, and the best time of Adam's
-    first op on them (exp_avg.lerp_(grad, 1 - beta1), a zero gradient) in microseconds."""
+def _subnormals(moments) -> int:
+    size = moments.abs()
+    return int(((size > 0) & (size < FLOAT32_LEAST_NORMAL)).sum())
+
+
+def _lerp_us(moments, flush: bool, repeats: int = 200) -> float:
+    """The best time of Adam's first op on `moments` (exp_avg.lerp_(grad, 1 - beta1), a zero
+    gradient) in microseconds, the clone's time taken off."""
     import timeit
 
     import torch
@@ -58,16 +62,13 @@ def _lerp_us(state: dict, flush: bool, repeats: int = 200) -> tuple[int, int, fl
     from hev_rl.agent.subnormals import flushed_subnormals
 
     torch.set_num_threads(1)
-    moments = torch.cat([m.reshape(-1) for m in state["critic_opt"]["exp_avg"]])
-    size = moments.abs()
-    subnormal = int(((size > 0) & (size < FLOAT32_LEAST_NORMAL)).sum())
     zero = torch.zeros_like(moments)
     with flushed_subnormals(flush):
         best = min(timeit.repeat(lambda: moments.clone().lerp_(zero, 0.1), number=repeats,
                                  repeat=5)) / repeats
         best_clone = min(timeit.repeat(lambda: moments.clone(), number=repeats,
                                        repeat=5)) / repeats
-    return subnormal, moments.numel(), 1e6 * (best - best_clone)
+    return 1e6 * (best - best_clone)
 
 
 def main() -> None:
@@ -100,7 +101,9 @@ def main() -> None:
                        for flush in ("true", "false")}
             rows = {flush: f.result() for flush, f in futures.items()}
             states = {flush: _final_state(row["run_dir"]) for flush, row in rows.items()}
-            subnormal, moments = _subnormal_moments(states["false"])
+            ieee = states["false"]
+            every = _first_moments(ieee, ("actor_opt", "critic_opt"))
+            subnormal, moments = _subnormals(every), every.numel()
             ratio = rows["true"]["wall_s"] / rows["false"]["wall_s"]
             ratios.append(ratio)
             print(f"{args.experiment} {args.vehicle} s{seed}: flushed"
@@ -109,8 +112,9 @@ def main() -> None:
                   f" (CPU {rows['false']['cpu_s']:.1f}), ratio {ratio:.3f}; final weights equal"
                   f" to the bit: {_same_weights(states['true'], states['false'])}; IEEE run's"
                   f" subnormal first moments: {subnormal} of {moments}", flush=True)
-            critic_sub, critic_all, ieee_us = _lerp_us(states["false"], flush=False)
-            flushed_us = _lerp_us(states["false"], flush=True)[2]
+            critic = _first_moments(ieee, ("critic_opt",))
+            critic_sub, critic_all = _subnormals(critic), critic.numel()
+            ieee_us, flushed_us = _lerp_us(critic, flush=False), _lerp_us(critic, flush=True)
             print(f"  the IEEE run's critic: {critic_sub} of {critic_all} first moments"
                   f" subnormal; Adam's lerp_ over them {ieee_us:.1f} us, {flushed_us:.1f} us"
                   " flushed (best of 5 x 200, less the clone's time)", flush=True)
