@@ -63,3 +63,33 @@ ecms:
   # whole engine-power bin changes side at once and the final SOC jumps over the target
   # (Prius on WLTP: from 0.29 to 0.32 as s goes from 2.48 to 2.49); the feedback smooths that.
   soc_feedback: 5.0
+
+aecms:
+  # Causal adaptive ECMS (method=aecms, hev_rl/optimal/aecms.py): each step the candidate of
+  # least fuel + s x battery power, s = s0 + k (SOC_ref - SOC) / window, in the environment of
+  # the preset (experiment=cs, or experiment=trip from full). Calibrated per vehicle on
+  # training data only, for its own best there: every k and kinetic share of the grids, s0
+  # fitted by each rule of hev_rl.optimal.aecms.FIT_RULES, the least SOC-corrected fuel among
+  # the runs ending within soc_tolerance of the target.
+  fit_cycle: wltp_c3
+  candidates: 41            # engine off and 40 engine powers up to fc_max_kw
+  soc_feedback_grid: [2.0, 5.0, 10.0, 20.0, 40.0]
+  soc_ref_kinetic_grid: [0.0, 0.2, 0.4, 0.6]
+  # The calibration's cycles besides fit_cycle: crops of it by the cycle generator
+  # (train.cycle_augment's keys), drawn from this seed. On fit_cycle alone the best k was 1-2
+  # (no feedback: 99.96 % of DP there, 91 % on UDDS, the SOC 0.05 off).
+  variants:
+    count: 8
+    seed: 0
+    crop_min_fraction: 0.3
+  soc_tolerance: 0.02       # as the benchmarks' |end SOC - start| check
+  # s0: a coarse grid over [s0_low, s0_high], then for each fit rule a fine one between the two
+  # coarse points where its SOC crosses its goal (resolution 0.02 at the defaults)
+  s0_low: 1.5
+  s0_high: 4.0
+  s0_coarse_points: 12
+  s0_fine_points: 12
+  trip:
+    fit_trip: wltp_c3*4     # experiment=trip's training and evaluation trip
+    scale_grid: [0.8, 0.84, 0.86, 0.88, 0.92, 1.0]   # s0 = scale / fc_peak_eff
+    soc_feedback_grid: [2.0, 4.0, 8.0]

@@ -67,7 +67,9 @@ def _cycle_name(cfg: DictConfig) -> str:
 
 
 def _label(cfg: DictConfig) -> tuple[str, str]:
-    vehicle = cfg.vehicle.get("name") or f"db{cfg.vehicle.db_id}"
+    from hev_rl.config import vehicle_label
+
+    vehicle = vehicle_label(cfg.vehicle)
     experiment = str(cfg.get("experiment_name") or "default")
     return experiment, str(vehicle)
 
@@ -226,6 +228,8 @@ def report(dirs: Sequence[Path], cfg: DictConfig) -> tuple[pd.DataFrame, Collect
         raise HevRlError(f"bootstrap_reps={reps}: must be an integer >= 1")
     if not 0 < confidence < 1:
         raise HevRlError(f"confidence={confidence}: must be in (0, 1)")
+    if not 0 <= seed < 2**63:
+        raise HevRlError(f"seed={seed}: must be an integer from 0 to 2**63 - 1")
     if not dirs:
         raise HevRlError("give at least one folder: hev-rl report outputs/multirun/<time>")
     collected = collect(dirs)

@@ -68,13 +68,16 @@ def load_checkpoint(path: Path, vehicle: dict[str, Any] | None = None) -> dict[s
         theirs = state.get("vehicle", {})
         raise HevRlError(
             f"checkpoint {path} is of another vehicle: {theirs.get('scenario_name')} "
-            f"(db_id {theirs.get('db_id')}, overrides {theirs.get('overrides')}), not "
-            f"{vehicle['scenario_name']} (db_id {vehicle['db_id']}, overrides "
-            f"{vehicle['overrides']})"
+            f"({_source(theirs)}, overrides {theirs.get('overrides')}), not "
+            f"{vehicle['scenario_name']} ({_source(vehicle)}, overrides {vehicle['overrides']})"
         )
     return state
 
 
 def same_vehicle(a: dict[str, Any], b: dict[str, Any]) -> bool:
-    return (a.get("db_id") == b.get("db_id")
+    return (a.get("db_id") == b.get("db_id") and a.get("file") == b.get("file")
             and dict(a.get("overrides") or {}) == dict(b.get("overrides") or {}))
+
+
+def _source(vehicle: dict[str, Any]) -> str:
+    return f"file {vehicle['file']}" if vehicle.get("file") else f"db_id {vehicle.get('db_id')}"

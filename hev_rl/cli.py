@@ -117,10 +117,13 @@ def optimal(overrides: list[str] | None = OVERRIDES,
             as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON."),
             show_cfg: bool = CFG,
             multirun: bool = MULTIRUN) -> None:
-    """Optimal benchmark on the same loop: dynamic programming (global optimum) or ECMS.
+    """Benchmarks on the same loop: DP (the optimum), ECMS (s bisected on the cycle it drives)
+    or A-ECMS (causal adaptive ECMS, calibrated on training data: the best control that needs
+    no learning).
 
     Examples: hev-rl optimal vehicle=prius cycle=wltp_c3;
-    hev-rl optimal method=ecms init_soc=cs --json (charge sustaining from min_soc + 0.05)
+    hev-rl optimal method=ecms init_soc=cs --json (charge sustaining);
+    hev-rl optimal method=aecms init_soc=cs cycle=udds
     """
     from hev_rl.optimal.command import optimal_from_config
     from hev_rl.report import metrics_table
@@ -141,9 +144,29 @@ def optimal(overrides: list[str] | None = OVERRIDES,
         typer.echo(f"DP estimate {result.estimate_kwh:.4f} kWh; simulated "
                    f"{result.objective_kwh + result.penalty_kwh:.4f} kWh{gap}; solved in "
                    f"{result.solve_s:.1f} s")
-    if result.equivalence_factor is not None:
-        typer.echo(f"ECMS equivalence factor s = {result.equivalence_factor:.4f}"
-                   + ("" if result.ecms_on_target else "; the SOC target was not reached"))
+    if result.aecms is not None:
+        a = result.aecms
+        typer.echo(f"A-ECMS (causal; calibrated on {a['fit_cycle']}"
+                   + (f" and {a['variants']} generated variants" if a["variants"] else "")
+                   + f"): s0 = {a['equivalence_factor']:.4f} (fit: {a['fit']}), k = "
+                   f"{a['soc_feedback']:g}" + ("" if a["trip"] else
+                                             f", kinetic share {a['soc_ref_kinetic']:g}"))
+    elif result.equivalence_factor is not None:
+        typer.echo(f"ECMS equivalence factor s = {result.equivalence_factor:.4f}, bisected on "
+                   f"this cycle" + ("" if result.ecms_on_target
+                                    else "; the SOC target was not reached"))
+    if result.charge_sustaining:
+        from hev_rl.optimal import balance_note
+
+        dp = result if result.strategy == "dp" else None
+        if dp is None and not result.balanced:
+            # ECMS missed: DP tells whether any strategy could have ended balanced
+            from hev_rl.optimal import optimal as solve_optimal
+
+            dp = solve_optimal(result.vehicle, result.cycle, "dp", result.init_soc)
+        note = balance_note(dp) if dp is not None else None
+        if note:
+            typer.echo(f"note: {note}")
     typer.echo(str(run_dir))
 
 
@@ -196,14 +219,22 @@ def transfer(
     Evaluates the episode-1 and final checkpoints and the rule-based strategy on the training
     cycle and each listed cycle; writes transfer.csv and transfer.png into the run folder.
     """
+    from hev_rl.optimal import balance_note
     from hev_rl.report import format_table
     from hev_rl.transfer import latest_run
     from hev_rl.transfer import transfer as run_transfer
 
-    run_dir = run or latest_run()
     names = [c.strip() for c in cycles.split(",") if c.strip()]
-    frame, _ = run_transfer(run_dir, names, optimal=optimal)
+    if not names:
+        raise HevRlError(f"--cycles {cycles!r} names no cycle: give cycle names, files or trips "
+                         f"separated by commas, e.g. --cycles {','.join(PAPER_TRANSFER_CYCLES)}")
+    run_dir = run or latest_run()
+    frame, results = run_transfer(run_dir, names, optimal=optimal)
     typer.echo(format_table(frame.to_dict("records"), list(frame.columns)))
+    for per_cycle in results.values():
+        note = balance_note(per_cycle["dp"]) if "dp" in per_cycle else None
+        if note:
+            typer.echo(f"note: {note}")
     typer.echo(str(Path(run_dir) / "transfer.csv"))
 
 

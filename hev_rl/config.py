@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hev_rl.errors import HevRlError, closest
 
-_VEHICLE_KEYS = ("name", "db_id")
+_VEHICLE_KEYS = ("name", "db_id", "file")
 # The paper's transfer-test cycles (the training cycle is WLTP-C3).
 PAPER_TRANSFER_CYCLES = ("udds", "hwfet", "nedc", "us06")
 
@@ -42,7 +42,8 @@ def group_options(group: str) -> list[str]:
 
 
 def vehicle_names() -> list[str]:
-    return group_options("vehicle")
+    """Vehicle configs a user names directly (`file` is selected by giving a file's path)."""
+    return [n for n in group_options("vehicle") if n != "file"]
 
 
 def cycle_names() -> list[str]:
@@ -73,13 +74,20 @@ def _split(override: str) -> tuple[str, str]:
 def rewrite_overrides(overrides: Sequence[str]) -> list[str]:
     """Translate the conveniences above into plain Hydra overrides."""
     from hev_rl.sim.cycle import fastsim_cycle_names
+    from hev_rl.sim.vehicle_file import is_vehicle_file
 
     result: list[str] = []
     for override in overrides:
         key, value = _split(override)
         bare = key.lstrip("+~")
+        if bare == "vehicle.file" or (bare == "vehicle" and is_vehicle_file(value)):
+            # A FASTSim vehicle file, by its absolute path, so that the run's saved config
+            # finds it from any folder.
+            result += ["vehicle=file", f"vehicle.file={Path(value).expanduser().resolve()}"]
+            continue
         if bare == "vehicle" and value not in vehicle_names():
-            hint = "; or select a FASTSim DB row with vehicle.db_id=N"
+            hint = ("; or select a FASTSim DB row with vehicle.db_id=N, or give a FASTSim "
+                    "vehicle file (.csv or .yaml)")
             raise HevRlError(
                 f"unknown vehicle {value!r}{closest(value, vehicle_names())}; "
                 f"allowed: {', '.join(vehicle_names())}{hint}"
@@ -268,16 +276,35 @@ def run_vehicle_label(node: Any, veh) -> str:
     return veh.label
 
 
+def vehicle_label(node: Any) -> str:
+    """`run_vehicle_label` from a config node alone (reports, progress bars): the preset's name
+    where the node is that preset's DB row, else the vehicle's own name; a file that cannot be
+    read any more is named by its stem."""
+    try:
+        return run_vehicle_label(node, vehicle_from_config(node))
+    except HevRlError:
+        if node.get("file"):
+            return Path(str(node.get("file"))).stem
+        return str(node.get("name") or f"db{node.get('db_id')}")
+
+
 def vehicle_from_config(node: Any):
-    """The `Vehicle` a `vehicle` config node describes: DB row plus parameter overrides."""
+    """The `Vehicle` a `vehicle` config node describes: a DB row or a FASTSim vehicle file, plus
+    parameter overrides."""
     from hev_rl.sim.vehicle import load_vehicle
+    from hev_rl.sim.vehicle_file import load_vehicle_file
 
     node = OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else dict(node)
-    if node.get("db_id") is None:
-        raise HevRlError("vehicle.db_id is not set: give a FASTSim DB row, e.g. vehicle.db_id=12")
     overrides = {k: v for k, v in node.items() if k not in _VEHICLE_KEYS}
-    veh = load_vehicle(node["db_id"], overrides)
-    return veh
+    if node.get("file") is not None:
+        if node.get("db_id") is not None:
+            raise HevRlError(f"vehicle.db_id={node['db_id']} and vehicle.file={node['file']}: "
+                             "give one of them")
+        return load_vehicle_file(node["file"], overrides)
+    if node.get("db_id") is None:
+        raise HevRlError("vehicle.db_id is not set: give a FASTSim DB row, e.g. vehicle.db_id=12, "
+                         "or a vehicle file, vehicle=path/to/vehicle.csv")
+    return load_vehicle(node["db_id"], overrides)
 
 
 def load_run_config(path: Path) -> DictConfig:

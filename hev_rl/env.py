@@ -52,6 +52,10 @@ _SHIELD_BOUNDS = (0.0, 1.0)
 _TRIP_BOUNDS = (0.0, 1.0)
 
 CycleSampler = Callable[[np.random.Generator], Cycle]
+# The greedy (adaptive-ECMS) action's price of falling behind the trace, in reward units per m/s:
+# far above any step's equivalent fuel (a few kJ), so that the trace is held wherever a candidate
+# holds it.
+GREEDY_MISS_PRICE = 1.0e5
 
 
 @dataclass(frozen=True)
@@ -158,8 +162,9 @@ def engine_share(u: np.ndarray, a_max: float, action_map: str) -> np.ndarray:
 
 
 def ramp_ahead_floor_kw(time_s: np.ndarray, demand_kw: np.ndarray, motor_kw: float,
-                        fc_ramp_kw_per_s: float, ahead_s: float, energy_kwh: float = np.inf,
-                        motor_eff: float = 1.0, aux_kw: float = 0.0) -> float:
+                        fc_ramp_kw_per_s: float, ahead_s: float,
+                        energy_kwh: float | np.ndarray = np.inf, motor_eff: float = 1.0,
+                        aux_kw: float = 0.0) -> float | np.ndarray:
     """The shield's look-ahead floor for the step about to be taken (sample 0 of the arrays,
     which run from that step on): the least engine output from which the engine's ramp limit
     (`fc_ramp_kw_per_s`) still lets it give, at every sample j within `ahead_s` after it, what
@@ -171,14 +176,16 @@ def ramp_ahead_floor_kw(time_s: np.ndarray, demand_kw: np.ndarray, motor_kw: flo
     motor_j is `motor_kw`, or less where the battery's deliverable charge above min_soc
     (`energy_kwh`) runs out: each step before j is taken to drive on the motor as far as it can
     (battery output = motor output / `motor_eff` + `aux_kw`), regeneration left out.
+    `energy_kwh` may be an array (runs on the same trace with different charges): the floor is
+    then one per run.
 
     Why: an engine left off (or turned down) until the motor runs short starts from where it is
     under its ramp limit (fc_max_kw / fc_sec_to_peak_pwr per second) and the car falls behind:
     before a hard acceleration, and where the battery reaches min_soc. Read from the trace ahead,
     as a navigation system gives it, the engine can be ready in time, at the least output that
     keeps up."""
-    floor = 0.0
-    left_kwh = float(energy_kwh)
+    left_kwh = np.array(energy_kwh, dtype=np.float64)  # a copy: it is drawn down below
+    floor = np.zeros_like(left_kwh)
     t0 = float(time_s[0])
     for j in range(len(time_s)):
         lead_s = float(time_s[j]) - t0
@@ -187,12 +194,14 @@ def ramp_ahead_floor_kw(time_s: np.ndarray, demand_kw: np.ndarray, motor_kw: flo
         dt_s = float(time_s[j] - time_s[j - 1]) if j > 0 else 1.0
         # What the battery can still give the motor in step j: FASTSim bounds the battery's
         # output by the charge left (ess_cap_dischg).
-        battery_kw = max(left_kwh * 3.6e3 / dt_s - aux_kw, 0.0)
-        motor_j = min(motor_kw, battery_kw * motor_eff)
+        battery_kw = np.maximum(left_kwh * 3.6e3 / dt_s - aux_kw, 0.0)
+        motor_j = np.minimum(motor_kw, battery_kw * motor_eff)
         demand_j = float(demand_kw[j])
-        floor = max(floor, demand_j - motor_j - fc_ramp_kw_per_s * lead_s)
-        left_kwh -= (min(max(demand_j, 0.0), motor_j) / motor_eff + aux_kw) * dt_s / 3.6e3
-    return max(floor, 0.0)
+        floor = np.maximum(floor, demand_j - motor_j - fc_ramp_kw_per_s * lead_s)
+        left_kwh = left_kwh - (np.minimum(max(demand_j, 0.0), motor_j) / motor_eff
+                               + aux_kw) * dt_s / 3.6e3
+    floor = np.maximum(floor, 0.0)
+    return float(floor) if floor.ndim == 0 else floor
 
 
 def engine_kw_share(u: np.ndarray, fc_max_kw: float, demand_kw: np.ndarray,
@@ -222,7 +231,10 @@ class _Runs:
         self.veh = veh
         self.cycle = cycle
         self.cfg = _defaults("env", env_cfg)
-        margin = float(self.cfg["cs_soc_margin"])
+        margin = self.cfg["cs_soc_margin"]
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
+            raise HevRlError(f"env.cs_soc_margin={margin!r}: must be a SOC share in [0, 1)")
+        margin = float(margin)
         full_reward_cfg = resolve_equivalence_factor(veh, cycle, _defaults("reward", reward_cfg),
                                                      self._init_soc(cycle), margin)
         self.reward = make_reward(veh, full_reward_cfg, margin)
@@ -300,17 +312,26 @@ class _Runs:
         good = np.flatnonzero(veh.fc_eff_array >= eff_share * veh.fc_peak_eff)
         return float(veh.fc_kw_out_array[good[0]]) if good.size else 0.0
 
-    def ahead_floor_kw(self, b: int) -> float:
+    def ahead_floor_kw(self, b: int | np.ndarray) -> float | np.ndarray:
         """The shield's look-ahead floor of run b's next step (kW; `ramp_ahead_floor_kw`), from
-        the trace ahead and the battery's charge now."""
-        cyc, i = self.cycles[b], int(self.index[b]) + 1
+        the trace ahead and the battery's charge now; for an array of runs on the same trace at
+        the same sample (a batch of candidate controllers), one floor per run in one pass."""
+        first = int(np.atleast_1d(b)[0])
+        cyc, i = self.cycles[first], int(self.index[first]) + 1
         end = int(np.searchsorted(cyc.time_s, cyc.time_s[i] + self.ahead_s, side="right"))
         veh = self.veh
-        energy_kwh = max(self.traces[b][i - 1][P.ESS_KWH] - veh.min_soc * veh.ess_max_kwh,
-                         0.0) * veh.kernel.ess_eff_sqrt
-        return ramp_ahead_floor_kw(cyc.time_s[i:end], self.demand_kw[b][i:end], self.motor_kw,
-                                   veh.fc_max_kw / veh.kernel.fc_sec_to_peak_pwr, self.ahead_s,
-                                   energy_kwh, veh.mc_peak_eff, veh.aux_in_kw)
+        ess_kwh = (np.array([self.traces[r][i - 1][P.ESS_KWH] for r in b]) if np.ndim(b)
+                   else self.traces[b][i - 1][P.ESS_KWH])
+        energy_kwh = np.maximum(ess_kwh - veh.min_soc * veh.ess_max_kwh,
+                                0.0) * veh.kernel.ess_eff_sqrt
+        return ramp_ahead_floor_kw(cyc.time_s[i:end], self.demand_kw[first][i:end],
+                                   self.motor_kw, veh.fc_max_kw / veh.kernel.fc_sec_to_peak_pwr,
+                                   self.ahead_s, energy_kwh, veh.mc_peak_eff, veh.aux_in_kw)
+
+    def _same_place(self) -> bool:
+        """Whether every run is on the same trace at the same sample (one floor pass serves all)."""
+        first = self.cycles[0]
+        return all(c is first for c in self.cycles) and bool(np.all(self.index == self.index[0]))
 
     @property
     def action_cap(self) -> tuple[int, float] | None:
@@ -428,15 +449,14 @@ class _Runs:
             features.append(float(self.trip_covered[b]))
         return np.array(features, dtype=np.float32)
 
-    def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Advance every run one step; returns rewards, truncation flags, engine shares."""
-        n = self.n_runs
-        u = np.reshape(u, n)
-        # The cycle power of the step about to be taken, for the map and the reward's baseline.
-        demand = None
-        if self.cfg["action_map"] == "engine_kw" or self.reward.baseline_veh is not None:
-            demand = np.array([self.demand_kw[b][self.index[b] + 1] for b in range(n)])
+    def shares(self, u: np.ndarray, runs: np.ndarray | None = None) -> np.ndarray:
+        """The engine shares that actions u give the runs `runs` (default: every run, in order;
+        a run may repeat, to score several candidate actions of one run): the action map, the
+        engine's deadband and the shield's look-ahead floor, as `step` applies them."""
+        runs = np.arange(self.n_runs) if runs is None else np.asarray(runs)
+        u = np.reshape(np.asarray(u, dtype=np.float64), runs.size)
         if self.cfg["action_map"] == "engine_kw":
+            demand = self._next_demand_kw()[runs]
             share = engine_kw_share(u, self.veh.fc_max_kw, demand, float(self.cfg["a_max"]))
             if self.engine_min_kw:
                 # Engine off where it would give less than its least useful output (the share
@@ -447,12 +467,26 @@ class _Runs:
         if self.ahead_s:
             # The look-ahead floor as a share of the step's cycle power (above a_max where the
             # engine must run ahead of a demand still below it: the motor then charges).
-            for b in range(n):
-                i = int(self.index[b]) + 1
-                demand_kw = self.demand_kw[b][i]
-                floor_kw = self.ahead_floor_kw(b) if demand_kw > 1e-9 else 0.0
-                if floor_kw > 0:
-                    share[b] = max(share[b], floor_kw / demand_kw)
+            floor = np.zeros(self.n_runs)
+            demand_kw = self._next_demand_kw()
+            if self.n_runs > 1 and self._same_place():
+                if demand_kw[0] > 1e-9:
+                    floor = self.ahead_floor_kw(np.arange(self.n_runs)) / demand_kw[0]
+            else:
+                for b in np.unique(runs):
+                    if demand_kw[b] > 1e-9:
+                        floor[b] = self.ahead_floor_kw(int(b)) / demand_kw[b]
+            share = np.maximum(share, floor[runs])
+        return share
+
+    def _next_demand_kw(self) -> np.ndarray:
+        """Each run's cycle power of the step about to be taken (kW)."""
+        return np.array([self.demand_kw[b][self.index[b] + 1] for b in range(self.n_runs)])
+
+    def _step_inputs(self) -> tuple[np.ndarray, ...]:
+        """Per run, the step about to be taken: (dt, cycle speed, sin and cos of the slope, the
+        row it starts from)."""
+        n = self.n_runs
         dt, mps, sin_s, cos_s = (np.empty(n) for _ in range(4))
         prev = np.empty((n, P.N_SIGNALS))
         for b in range(n):
@@ -460,18 +494,68 @@ class _Runs:
             dt[b], mps[b] = cyc.time_s[i] - cyc.time_s[i - 1], cyc.speed_mps[i]
             sin_s[b], cos_s[b] = cyc.sin_slope[i], cyc.cos_slope[i]
             prev[b] = self.traces[b][i - 1]
+        return dt, mps, sin_s, cos_s, prev
+
+    def _advance(self, share: np.ndarray, runs: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The rows that `share` gives the runs `runs` from where they are (nothing is kept):
+        (prev, rows, cycle speed, dt) per entry."""
+        dt, mps, sin_s, cos_s, prev = (a[runs] for a in self._step_inputs())
         rows = np.empty_like(prev)
         P.step_batch(self.veh.kernel, dt, mps, sin_s, cos_s, prev, share, self.mode, rows)
+        return prev, rows, mps, dt
+
+    def _reward_inputs(self, runs: np.ndarray) -> tuple[Any, Any, Any]:
+        """(soc_ref, covered, demand_kw) of the reward for the steps the runs `runs` take now."""
+        soc_ref = None
+        if self.reward.trip:  # the reference at each step's start, as the feedback reads it
+            soc_ref = np.array([self.trip_reference(b, int(self.index[b]))
+                                for b in range(self.n_runs)])[runs]
+        covered = self.trip_covered[runs] if self.reward.range_aware else None
+        demand = self._next_demand_kw()[runs] if self.reward.baseline_veh is not None else None
+        return soc_ref, covered, demand
+
+    def equivalence(self, reward: Any = None) -> np.ndarray:
+        """Each run's equivalent-fuel s for the step about to be taken (the reward's, or
+        `reward`'s, an equivalent-fuel Reward): at the SOC, reference and speed it starts from."""
+        reward = self.reward if reward is None else reward
+        runs = np.arange(self.n_runs)
+        prev = np.array([self.traces[b][self.index[b]] for b in runs])
+        soc_ref, covered, _ = self._reward_inputs(runs)
+        return reward.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], covered)
+
+    def greedy_actions(self, candidates: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Per run, the candidate action of least equivalent fuel, (fuel + s x battery output)
+        power, for the step about to be taken, with the run's own s (`equivalence`, shifted as
+        a caller likes): the equivalent-fuel reward's step-wise argmax, which is adaptive ECMS
+        (hev_rl/optimal/aecms.py), through this env's action map and shield. A candidate that
+        falls behind the trace loses to any that does not (the miss priced at
+        `GREEDY_MISS_PRICE` kJ per m/s); ties go to the first (list engine off first). It reads
+        the trace no further than the step's own demand and the shield's look-ahead."""
+        from hev_rl.optimal.kernels import greedy_choice
+
+        candidates = np.asarray(candidates, dtype=np.float64)
+        n, k = self.n_runs, candidates.size
+        runs = np.repeat(np.arange(n), k)
+        share = self.shares(np.tile(candidates, n), runs).reshape(n, k)
+        dt, mps, sin_s, cos_s, prev = self._step_inputs()
+        best = greedy_choice(self.veh.kernel, dt, mps, sin_s, cos_s, prev,
+                             np.ascontiguousarray(share), self.mode,
+                             np.ascontiguousarray(np.broadcast_to(s, (n,)), dtype=np.float64),
+                             GREEDY_MISS_PRICE)
+        return candidates[best]
+
+    def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance every run one step; returns rewards, truncation flags, engine shares."""
+        n = self.n_runs
+        runs = np.arange(n)
+        share = self.shares(u)
+        prev, rows, mps, dt = self._advance(share, runs)
+        soc_ref, covered, step_kw = self._reward_inputs(runs)
         truncated = np.zeros(n, dtype=bool)
         for b in range(n):
             self.index[b] += 1
             self.traces[b][self.index[b]] = rows[b]
             truncated[b] = self.index[b] == len(self.cycles[b]) - 1
-        soc_ref = None
-        if self.reward.trip:  # the reference at each step's start, as the feedback reads it
-            soc_ref = np.array([self.trip_reference(b, int(self.index[b]) - 1) for b in range(n)])
-        covered = self.trip_covered if self.reward.range_aware else None
-        step_kw = demand if self.reward.baseline_veh is not None else None
         return self.reward(prev, rows, mps, dt, soc_ref, covered, step_kw), truncated, share
 
     def state(self, b: int) -> dict[str, Any]:

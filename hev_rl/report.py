@@ -15,7 +15,8 @@ from hev_rl.sim.run import Result  # noqa: E402
 
 KMH_PER_MPS = 3.6
 # Strategy colours, fixed so that every figure reads the same way (the paper's: RL blue, rule red).
-COLORS = {"rule": "tab:red", "rl": "tab:blue", "dp": "tab:green", "ecms": "tab:purple"}
+COLORS = {"rule": "tab:red", "rl": "tab:blue", "dp": "tab:green", "ecms": "tab:purple",
+          "aecms": "tab:orange"}
 
 
 def color_for(label: str, index: int) -> str:
@@ -110,7 +111,8 @@ def plot_transfer(results: Mapping[str, Mapping[str, Result]], title: str = "") 
 
 
 # The trip figure's strategies, in drawing order: (label prefix, legend name).
-TRIP_STRATEGIES = (("rule", "rule"), ("rl_final", "RL"), ("ecms", "ECMS"), ("dp", "DP"))
+TRIP_STRATEGIES = (("rule", "rule"), ("rl_final", "RL"), ("aecms", "A-ECMS"), ("ecms", "ECMS"),
+                   ("dp", "DP"))
 
 
 def plot_trip(results: Mapping[str, Result], title: str = "") -> plt.Figure:

@@ -163,11 +163,13 @@ class Reward:
     def __call__(self, prev: np.ndarray, rows: np.ndarray, cycle_mps: np.ndarray,
                  dt_s: np.ndarray, soc_ref: np.ndarray | None = None,
                  covered: np.ndarray | None = None,
-                 demand_kw: np.ndarray | None = None) -> np.ndarray:
+                 demand_kw: np.ndarray | None = None,
+                 s_offset: np.ndarray | float = 0.0) -> np.ndarray:
         """Rewards of the steps from rows `prev` to rows `rows` (B, N_SIGNALS); `soc_ref` (B,)
         is the trip reference at each step's start (soc_ref "trip" only), `covered` (B,) whether
         the battery covers each step's trip (trip_range_aware only), `demand_kw` (B,) each
-        step's cycle power (electric_baseline only)."""
+        step's cycle power (electric_baseline only), `s_offset` a shift of the equivalent-fuel
+        reward's s (the residual policy's correction, hev_rl/optimal/aecms.py; 0: the reward)."""
         c = self.coeffs
         miss_mps = np.abs(cycle_mps - rows[:, P.MPS_ACH])
         penalty = c["a2"] * (miss_mps > c["speed_tol_mps"]) + c["a2_per_mps"] * miss_mps
@@ -175,7 +177,7 @@ class Reward:
             drawn_kw = rows[:, P.FC_KW_IN] + rows[:, P.ESS_KW_OUT]
             low_soc = (c["soc_ref"] - rows[:, P.SOC]) > c["beta"]
             return -c["a1"] * drawn_kw * dt_s - c["a3"] * low_soc - penalty
-        s = self.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], covered)
+        s = self.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], covered) + s_offset
         equivalent_kw = rows[:, P.FC_KW_IN] + s * rows[:, P.ESS_KW_OUT]
         if self.baseline_veh is not None:
             if demand_kw is None:
@@ -241,6 +243,8 @@ def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: floa
             raise HevRlError(f"reward.equivalence_factor={value!r}: allowed a number >= 0 or "
                              f"{', '.join(EQUIVALENCE_RULES)}")
         coeffs[key] = _number(key, value)
+        if key == "soc_ref" and not coeffs[key] <= 1:
+            raise HevRlError(f"reward.soc_ref={value}: a SOC must lie in [0, 1]")
     end_soc = float("nan")
     if trip:
         end_soc = veh.min_soc + coeffs["trip_end_soc_margin"]

@@ -23,14 +23,18 @@ from hev_rl.sim.run import (
 from hev_rl.sim.vehicle import Vehicle, load_vehicle
 
 
-def resolve_vehicle(vehicle: str | int | Vehicle) -> Vehicle:
-    """A `Vehicle` from a config name ('prius'), a FASTSim DB number (12) or a Vehicle."""
+def resolve_vehicle(vehicle: str | int | Path | Vehicle) -> Vehicle:
+    """A `Vehicle` from a config name ('prius'), a FASTSim DB number (12), a FASTSim vehicle
+    file (.csv, .yaml) or a Vehicle."""
     from hev_rl.config import load_group_config, vehicle_from_config
+    from hev_rl.sim.vehicle_file import is_vehicle_file, load_vehicle_file
 
     if isinstance(vehicle, Vehicle):
         return vehicle
     if isinstance(vehicle, (int, np.integer)) or (isinstance(vehicle, str) and vehicle.isdigit()):
         return load_vehicle(int(vehicle))
+    if isinstance(vehicle, Path) or is_vehicle_file(vehicle):
+        return load_vehicle_file(vehicle)
     return vehicle_from_config(load_group_config("vehicle", str(vehicle)))
 
 

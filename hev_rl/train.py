@@ -98,6 +98,20 @@ def check_train_config(cfg: DictConfig) -> None:
             kind = "a positive integer" if integer else "a number > 0"
             raise HevRlError(f"{name}={value!r}: must be {kind}")
 
+    def in_range(name: str, value: Any, low: float, high: float, what: str) -> None:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and low <= value <= high
+        if not ok:
+            raise HevRlError(f"{name}={value!r}: must be {what}")
+
+    seed = cfg.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise HevRlError(f"seed={seed!r}: must be an integer from 0 to 2**63 - 1")
+    for key in ("actor_hidden", "critic_hidden"):
+        sizes = list(a[key])
+        if not sizes or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 1
+                                for n in sizes):
+            raise HevRlError(f"agent.{key}={sizes!r}: must be a non-empty list of layer widths "
+                             ">= 1, e.g. [100,100]")
     positive("train.episodes", t.episodes, integer=True)
     positive("train.torch_threads", t.torch_threads, integer=True)
     positive("train.tensorboard_every", t.tensorboard_every, integer=True)
@@ -109,6 +123,17 @@ def check_train_config(cfg: DictConfig) -> None:
         positive(f"agent.{key}", a[key], integer=True)
     for key in ("actor_lr", "critic_lr", "reward_scale"):
         positive(f"agent.{key}", a[key])
+    if a.mc_samples < 2:
+        raise HevRlError(f"agent.mc_samples={a.mc_samples}: must be an integer >= 2 (the "
+                         "MC-dropout spread is a standard deviation over these passes)")
+    in_range("agent.action_prior_weight", a.action_prior_weight, 0, float("inf"),
+             "a number >= 0 (0 = off)")
+    in_range("agent.action_prior", a.action_prior, -1, 1, "an action in [-1, 1]")
+    in_range("agent.noise.ou_theta", a.noise.ou_theta, 0, float("inf"), "a number >= 0")
+    stop_at = t.interrupt_at_step
+    if stop_at is not None and (isinstance(stop_at, bool) or not isinstance(stop_at, int)
+                                or stop_at < 1):
+        raise HevRlError(f"train.interrupt_at_step={stop_at!r}: must be null or a step >= 1")
     if not (isinstance(a.learning_starts, int) and a.learning_starts >= 0):
         raise HevRlError(f"agent.learning_starts={a.learning_starts!r}: must be an integer >= 0")
     if not 0 <= a.gamma <= 1:
@@ -252,7 +277,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     eval_every = int(cfg.train.eval_every_episodes)
     batch_size = int(cfg.agent.batch_size)
     session_start = time.perf_counter()
-    bar = _progress(cfg, planned_steps, loop.total_steps)
+    bar = _progress(cfg, planned_steps, loop.total_steps, run_vehicle_label(cfg.vehicle, veh))
     board = TrainingBoard(run_dir if cfg.train.tensorboard else None, cfg.train.tensorboard_every)
 
     def wall_s() -> float:
@@ -430,7 +455,7 @@ def _rule_baseline(veh, cyc, env: PowerSplitEnv):
     return simulate(veh, cyc, "rule", init_soc=env.runs.init_soc)
 
 
-def _progress(cfg: DictConfig, total: int, done: int):
+def _progress(cfg: DictConfig, total: int, done: int, vehicle: str):
     import sys
 
     from tqdm.auto import tqdm
@@ -438,7 +463,7 @@ def _progress(cfg: DictConfig, total: int, done: int):
     # In a log file (no terminal) a bar redrawn twice a second is noise: redraw every 15 s.
     interval = 0.5 if sys.stderr.isatty() else 15.0
     return tqdm(total=total, initial=done, unit="step", disable=not cfg.train.progress,
-                desc=f"train {cfg.vehicle.get('name') or cfg.vehicle.db_id}", dynamic_ncols=True,
+                desc=f"train {vehicle}", dynamic_ncols=True,
                 mininterval=interval)
 
 

@@ -3,8 +3,10 @@ rule-based strategy (and, with `optimal=True`, against DP and ECMS on the same l
 
 Strategies evaluated, per cycle: `rule` (FASTSim's rule-based control), `rl_episode_1` and
 `rl_final` (the run's checkpoints after episode 1 and at the end, deterministic: no noise,
-dropout off), and optionally `dp` and `ecms`. Every strategy starts from the run's start SOC
-(env.init_soc) on every cycle.
+dropout off), and optionally `dp` (the optimum), `ecms` (its s bisected on the very cycle it
+drives: it knows that cycle's future) and `aecms` (causal adaptive ECMS, calibrated on training
+data only: the best control here that needs no learning; hev_rl/optimal/aecms.py). Every
+strategy starts from the run's start SOC (env.init_soc) on every cycle.
 """
 
 from __future__ import annotations
@@ -100,7 +102,7 @@ def evaluate_strategies(run: TrainedRun, cyc: Cycle, optimal: bool = False) -> d
         from hev_rl.optimal import optimal as solve
 
         charge_sustaining = run.cfg.env.init_soc is not None
-        for method in ("dp", "ecms"):
+        for method in ("dp", "ecms", "aecms"):
             results[method] = solve(run.vehicle, cyc, method=method,
                                     init_soc=init_soc if charge_sustaining else None)
     return results
@@ -138,7 +140,8 @@ def transfer(run_dir: Path, cycles: Sequence[str], optimal: bool = False
         from hev_rl.report import plot_strategies
 
         for name, results in all_results.items():
-            shown = {k: v for k, v in results.items() if k in ("rule", "rl_final", "dp", "ecms")}
+            shown = {k: v for k, v in results.items()
+                     if k in ("rule", "rl_final", "aecms", "dp", "ecms")}
             runs.save_figure(plot_strategies(shown, f"{run.vehicle.scenario_name} on {name}, "
                                                     f"from SOC {shown['rule'].init_soc:.3f}"),
                              run.run_dir / f"strategies_{name}.png")
@@ -152,8 +155,11 @@ def transfer(run_dir: Path, cycles: Sequence[str], optimal: bool = False
 
 def cs_fuel_kwh_per_km(run: TrainedRun, cyc: Cycle) -> float:
     """The charge-sustaining fuel rate assumed beyond a trip: the rule's from a charge-sustaining
-    start (min_soc + env.cs_soc_margin) on the same cycle, SOC-corrected, per km."""
-    start = run.vehicle.min_soc + float(run.cfg.env.cs_soc_margin)
+    start (`cs_start_soc`: min_soc + env.cs_soc_margin) on the same cycle, SOC-corrected, per
+    km."""
+    from hev_rl.sim.run import cs_start_soc
+
+    start = cs_start_soc(run.vehicle, float(run.cfg.env.cs_soc_margin))
     rule = simulate(run.vehicle, cyc, "rule", init_soc=start)
     return rule.metrics["soc_corrected_fuel_kwh"] / cyc.distance_km
 

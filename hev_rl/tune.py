@@ -107,7 +107,59 @@ def check_tune_config(cfg: DictConfig) -> None:
     for name in t.validation_cycles:  # a bad name fails here, not in every trial
         resolve_cycle(name)
     check_train_config(cfg)
+    for key in ("n_startup_trials", "max_retry"):
+        if isinstance(t[key], bool) or not isinstance(t[key], int) or t[key] < 0:
+            raise HevRlError(f"tune.{key}={t[key]!r}: must be an integer >= 0")
+    for key in ("n_startup_trials", "n_warmup_steps"):
+        value = t.pruner[key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise HevRlError(f"tune.pruner.{key}={value!r}: must be an integer >= 0")
+    for key in ("miss_tolerance_mps", "miss_penalty_kwh_per_mps", "miss_penalty_pct_per_mps"):
+        if not t[key] >= 0:
+            raise HevRlError(f"tune.{key}={t[key]!r}: must be a number >= 0")
+    if not (isinstance(t.heartbeat_interval_s, int) and t.heartbeat_interval_s >= 1):
+        raise HevRlError(f"tune.heartbeat_interval_s={t.heartbeat_interval_s!r}: must be a whole "
+                         "number of seconds >= 1")
+    if not (isinstance(t.grace_period_s, int) and t.grace_period_s > t.heartbeat_interval_s):
+        raise HevRlError(f"tune.grace_period_s={t.grace_period_s!r}: must be a whole number of "
+                         f"seconds above tune.heartbeat_interval_s ({t.heartbeat_interval_s})")
+    if not str(t.study_name).strip():
+        raise HevRlError("tune.study_name is empty: give the study a name")
     runs.check_creatable(run_folder(cfg), "run_dir")
+    check_storage_url(cfg)
+
+
+STORAGE_SCHEMES = ("sqlite", "postgresql", "mysql")
+
+
+def check_storage_url(cfg: DictConfig) -> None:
+    """tune.storage: an SQLAlchemy URL of a scheme Optuna's RDB storage takes, and for SQLite a
+    file whose folder can be made, checked before anything is written."""
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    url = storage_url(cfg)
+    try:
+        parsed = make_url(url)
+    except ArgumentError:
+        raise HevRlError(f"tune.storage={url!r} is not a database URL; e.g. "
+                         "sqlite:////abs/path/study.db or postgresql://user:pw@host/db") from None
+    backend = parsed.get_backend_name()
+    if backend not in STORAGE_SCHEMES:
+        raise HevRlError(f"tune.storage={url}: database {backend!r}; allowed "
+                         f"{', '.join(STORAGE_SCHEMES)} (e.g. sqlite:////abs/path/study.db)")
+    if backend == "sqlite":
+        if not parsed.database or parsed.database == ":memory:":
+            raise HevRlError(f"tune.storage={url}: an SQLite storage needs a file, e.g. "
+                             "sqlite:////abs/path/study.db (in memory, the workers share nothing)")
+        database = Path(parsed.database)
+        try:
+            runs.check_creatable(database.parent, "folder")
+        except HevRlError as exc:
+            raise HevRlError(f"tune.storage={url}: its {str(exc).replace('folder=', 'folder ', 1)}"
+                             ) from None
+        if database.exists() and not database.is_file():
+            raise HevRlError(f"tune.storage={url}: {database} is not a file")
 
 
 def make_storage(cfg: DictConfig):
@@ -121,7 +173,11 @@ def make_storage(cfg: DictConfig):
 
     url = storage_url(cfg)
     if url.startswith("sqlite:///"):
-        Path(url[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
+        try:
+            Path(url[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise HevRlError(f"tune.storage={url}: its folder cannot be made "
+                             f"({exc.strerror})") from None
     last_error: Exception | None = None
     # Two workers opening a new storage at once race to create its tables; the loser sees an
     # integrity or operational error, and on a second look finds the tables there.
@@ -331,8 +387,8 @@ def tune(cfg: DictConfig) -> Path:
     """Run `tune.n_trials` more trials of the study; write the study's outputs; return the folder."""
     check_tune_config(cfg)
     folder = run_folder(cfg)
+    load_study(cfg)  # create (or check) the study before any worker starts, or anything is made
     folder.mkdir(parents=True, exist_ok=True)
-    load_study(cfg)  # create (or check) the study before any worker starts
     shares = split_trials(int(cfg.tune.n_trials), int(cfg.tune.n_jobs))
     if len(shares) == 1:
         _optimize(cfg, shares[0], progress=bool(cfg.train.progress))

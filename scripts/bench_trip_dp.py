@@ -133,7 +133,7 @@ def main() -> None:
                         f"{res.ecms_on_target}, solve {res.solve_s:.1f} s")
                 if not label.startswith("dp"):
                     continue
-                simulated = res.objective_kwh + res.penalty_kwh
+                simulated = res.cost_kwh
                 gap = res.estimate_gap
                 behind = behind_where_rule_is_on(res, rule)
                 verdict = []

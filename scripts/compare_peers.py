@@ -21,11 +21,14 @@ evaluates on the training cycle only after its last episode (train.eval_every_ep
 episode count; that one evaluation is counted), since the scoring here does the same for every
 learner after every episode (before 2026-12-17 it evaluated after each episode, ~7 % of its time).
 
-Writes to --out (default outputs/peers, or outputs/peers_<experiment> for other experiments):
+Writes to --out (default outputs/peers, or outputs/peers_<experiment> for other experiments; a
+partial run, with fewer learners, seeds, vehicles or cycles than the whole grid, or other
+episodes, defaults to partial_<time>/ inside it, so that the committed grid is never mixed):
 peers.csv (one row per learner, seed, vehicle and cycle, after the last episode), peers_curve.csv
 (the same after every episode), peers.md and peers.png (share of DP against environment steps,
 median and range over seeds). Rows of a re-run cell replace that cell's rows; the others are
-kept, so that one cell can be re-run alone. The last line printed is the CSV's path.
+kept, so that one cell can be re-run alone into a folder given with --out. The last line printed
+is the CSV's path.
 """
 
 from __future__ import annotations
@@ -106,9 +109,16 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                              "(wall_s stays one core's time as long as jobs <= cores)")
     args = parser.parse_args(argv)
     if args.out is None:
-        # Two experiments' tables must not overwrite each other.
+        # Two experiments' tables must not overwrite each other; and a partial run (fewer
+        # learners, seeds, vehicles or cycles, or other episodes, than the whole grid) goes to
+        # a folder of its own, so that one machine's cell never lands in another machine's grid.
         args.out = Path("outputs") / ("peers" if args.experiment == "cs"
                                       else f"peers_{args.experiment}")
+        whole = all(getattr(args, key) == parser.get_default(key)
+                    for key in ("algos", "settings", "seeds", "vehicles", "cycles", "episodes",
+                                "score_every"))
+        if not whole:
+            args.out = args.out / f"partial_{time.strftime('%Y%m%d-%H%M%S')}"
     args.algos = _choices(args.algos, ALGOS, "algo")
     args.settings = _choices(args.settings, SETTINGS, "settings")
     args.vehicles = _choices(args.vehicles, vehicle_names(), "vehicle")

@@ -2,6 +2,7 @@
 time, and see that a default-run test fails.
 
     python scripts/mutants.py [NAME ...]        (all mutants, or the named ones)
+    python scripts/mutants.py NAME ... --tests tests/test_agent.py::test_x   (these tests only)
 
 Each mutant is an exact text replacement in one file of a scratch copy of the checkout (the
 package, conf/, tests/ and pyproject.toml, under a temporary folder); a pattern that is not found
@@ -23,7 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -312,6 +313,9 @@ def first_failure(output: str) -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", help="mutants to run (default: all)")
+    parser.add_argument("--tests", nargs="+", default=None,
+                        help="run these test files or node ids against every chosen mutant "
+                             "instead of each mutant's own (to show which test kills it)")
     args = parser.parse_args()
     known = {m.name: m for m in MUTANTS}
     unknown = [n for n in args.names if n not in known]
@@ -319,6 +323,8 @@ def main() -> int:
         print(f"error: unknown mutant(s) {unknown}; allowed: {', '.join(known)}", file=sys.stderr)
         return 2
     chosen = [known[n] for n in args.names] if args.names else MUTANTS
+    if args.tests:
+        chosen = [replace(m, tests=tuple(args.tests)) for m in chosen]
     with tempfile.TemporaryDirectory(prefix="hev_rl_mutants_") as tmp:
         base = Path(tmp) / "base"
         scratch_copy(base)

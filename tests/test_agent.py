@@ -91,6 +91,35 @@ def test_flattened_parameters_stay_the_modules_own():
                                rtol=0, atol=0)
 
 
+def _record_gradients(agent: DDPG) -> dict[str, torch.Tensor]:
+    """Wrap the agent's two optimisers so that each step's flat gradient is kept (by optimiser
+    name) before it is applied; the step itself is unchanged."""
+    seen: dict[str, torch.Tensor] = {}
+    for name in ("actor_opt", "critic_opt"):
+        opt = getattr(agent, name)
+        step = opt.step
+
+        def recording(grads, opt=opt, step=step, name=name):
+            flat = opt.grad if grads is opt.grad_views else torch.cat([g.reshape(-1) for g in grads])
+            seen[name] = flat.clone()
+            return step(grads)
+
+        opt.step = recording
+    return seen
+
+
+def _assert_float32_close(ours: torch.Tensor | np.ndarray, reference: torch.Tensor | np.ndarray,
+                          what: str) -> None:
+    """Equal up to float32 rounding of differently ordered sums: every element within 1e-5 of
+    the largest magnitude (a float32 sum of a few hundred terms, reordered, moves by ~1e-7 of
+    it). A dropped term or a flipped sign moves the gradient by a sizeable share of itself."""
+    ours, reference = torch.as_tensor(ours), torch.as_tensor(reference)
+    scale = float(reference.abs().max())
+    assert scale > 0, what
+    worst = float((ours - reference).abs().max())
+    assert worst <= 1e-5 * scale, f"{what}: differs by {worst:.3g} of a largest {scale:.3g}"
+
+
 @pytest.mark.parametrize("overrides", [
     # experiment=cs's learner: one-step critic, dropout on hidden units only, no prior
     ["gamma=0.0", "critic_dropout_input=false", "action_prior_weight=0"],
@@ -100,36 +129,41 @@ def test_flattened_parameters_stay_the_modules_own():
     # actions lie above it)
     ["gamma=0.0", "critic_dropout_input=false", "action_prior_weight=0", "tie_break_weight=0.5"],
 ])
-def test_explicit_gradients_are_autograds_to_the_bit(agent_cfg, overrides):
+def test_explicit_gradients_are_autograds_up_to_float32_rounding(agent_cfg, overrides):
     """The update's hand-written backward (hev_rl/agent/networks.py) against autograd on the
-    same losses: 40 updates from the same weights and torch generator give identical weights,
-    optimiser states, TD errors and losses. A flipped sign, a dropped term (the weights, the
-    prior, a dropout mask in the backward) or a reordered op breaks the equality."""
+    same losses: over 40 updates, each from the same weights, optimiser state and torch
+    generator (so the same dropout masks), the critic's and the actor's gradients, the TD errors
+    and the losses agree to float32 rounding.
+
+    Why a tolerance and not equality: the two paths run the same ops, but a matrix product's
+    summation order is the BLAS kernel's choice, and it differs between CPUs (on an AMD EPYC
+    the critic's weight gradients differ in the last bits, 5e-8 of their size; on the Intel
+    machines before, not at all). A flipped sign, a dropped term (the importance weights, the
+    prior, the tie-breaker, a dropout mask, tanh's derivative) moves them by far more (the
+    mutants in scripts/mutants.py)."""
     from omegaconf import OmegaConf
     cfg = OmegaConf.merge(agent_cfg, OmegaConf.from_dotlist(overrides))
-    runs = []
-    for explicit in (True, False):
-        torch.manual_seed(7)
-        agent = DDPG(4, 1, cfg, explicit_gradients=explicit, action_cap=(2, 0.1))
-        assert agent.explicit_gradients is explicit
-        rng = np.random.default_rng(7)
-        outs = []
-        for _ in range(40):
-            batch = random_batch(rng, 32, done=0.0)
-            batch = batch._replace(weight=rng.uniform(0.2, 1.0, 32).astype(np.float32))
-            outs.append(agent.update(batch))
-        runs.append((agent.state_dict(), outs))
-    (state_a, outs_a), (state_b, outs_b) = runs
-    for key in ("actor", "critic", "actor_target", "critic_target"):
-        for name, tensor in state_a[key].items():
-            assert torch.equal(tensor, state_b[key][name]), (key, name)
-    for key in ("actor_opt", "critic_opt"):
-        for a, b in zip(state_a[key]["exp_avg_sq"], state_b[key]["exp_avg_sq"], strict=True):
-            assert torch.equal(a, b)
-    for a, b in zip(outs_a, outs_b, strict=True):
-        np.testing.assert_array_equal(a["td_error"], b["td_error"])
-        assert (a["critic_loss"], a["actor_loss"]) == (b["critic_loss"], b["actor_loss"])
-    assert state_a["updates"] == 40
+    torch.manual_seed(7)
+    explicit = DDPG(4, 1, cfg, explicit_gradients=True, action_cap=(2, 0.1))
+    reference = DDPG(4, 1, cfg, explicit_gradients=False, action_cap=(2, 0.1))
+    assert explicit.explicit_gradients and not reference.explicit_gradients
+    grads = {"explicit": _record_gradients(explicit), "autograd": _record_gradients(reference)}
+    rng = np.random.default_rng(7)
+    for update in range(40):
+        reference.load_state_dict(copy.deepcopy(explicit.state_dict()))  # the same start
+        batch = random_batch(rng, 32, done=0.0)
+        batch = batch._replace(weight=rng.uniform(0.2, 1.0, 32).astype(np.float32))
+        generator = torch.get_rng_state()
+        out = explicit.update(batch)
+        torch.set_rng_state(generator)  # the same dropout masks
+        out_ref = reference.update(batch)
+        for name in ("critic_opt", "actor_opt"):
+            _assert_float32_close(grads["explicit"][name], grads["autograd"][name],
+                                  f"update {update}, {name}'s gradient")
+        _assert_float32_close(out["td_error"], out_ref["td_error"], f"update {update}, TD error")
+        for loss in ("critic_loss", "actor_loss"):
+            assert out[loss] == pytest.approx(out_ref[loss], rel=1e-5, abs=1e-9), (update, loss)
+    assert explicit.updates == 40
 
 
 @pytest.mark.slow  # 10-25 s: kept out of the 4-minute default run

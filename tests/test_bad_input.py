@@ -60,6 +60,53 @@ def test_bad_values_every_command(args, message, tmp_path):
     assert_refused(args, message, tmp_path)
 
 
+@pytest.mark.parametrize(("args", "message"), [
+    # numbers that must be non-negative or in a range
+    (["train", "seed=-1"], "seed=-1: must be an integer from 0 to 2**63 - 1"),
+    (["train", "env.cs_soc_margin=-0.1"], "env.cs_soc_margin=-0.1: must be a SOC share in [0, 1)"),
+    (["train", "reward.soc_ref=2"], "reward.soc_ref=2: a SOC must lie in [0, 1]"),
+    (["train", "agent.mc_samples=1"], "agent.mc_samples=1: must be an integer >= 2"),
+    (["train", "agent.action_prior=5"], "agent.action_prior=5: must be an action in [-1, 1]"),
+    (["train", "agent.noise.ou_theta=-1"], "agent.noise.ou_theta=-1: must be a number >= 0"),
+    (["train", "train.interrupt_at_step=-1"], "train.interrupt_at_step=-1: must be null or a"),
+    # a setting of an option that is off is still checked
+    (["train", "train.cycle_augment.crop_min_fraction=0"],
+     "train.cycle_augment.crop_min_fraction=0.0: must be in (0, 1]"),
+    (["train", "train.cycle_augment.noise_smoothing_s=-1"],
+     "train.cycle_augment.noise_smoothing_s=-1: must be a whole number of seconds >= 1"),
+    (["optimal", "cs_soc_tol=1"], "cs_soc_tol=1: a SOC share, must be below 1"),
+    (["optimal", "env.cs_soc_margin=5"], "env.cs_soc_margin=5: a SOC share, must be below 1"),
+    (["tune", "tune.heartbeat_interval_s=0"], "tune.heartbeat_interval_s=0: must be a whole"),
+    (["tune", "tune.grace_period_s=10"], "tune.grace_period_s=10: must be a whole number of "
+                                         "seconds above tune.heartbeat_interval_s (30)"),
+    (["tune", "tune.pruner.n_warmup_steps=-1"], "tune.pruner.n_warmup_steps=-1: must be an"),
+    (["tune", "tune.miss_penalty_kwh_per_mps=-1"], "tune.miss_penalty_kwh_per_mps=-1: must be"),
+    (["report", ".", "seed=-1"], "seed=-1: must be an integer from 0 to 2**63 - 1"),
+    # lists that must not be empty
+    (["train", "agent.actor_hidden=[]"], "agent.actor_hidden=[]: must be a non-empty list"),
+    (["train", "agent.critic_hidden=[0]"], "agent.critic_hidden=[0]: must be a non-empty list"),
+    (["transfer", "--cycles", ","], "--cycles ',' names no cycle"),
+    (["transfer", "--cycles", " , "], "--cycles ' , ' names no cycle"),
+    (["tune", "tune.validation_cycles=[]"], "tune.validation_cycles is empty"),
+    (["tune", "tune.study_name=''"], "tune.study_name is empty"),
+    # paths and storage URLs
+    (["tune", "tune.storage=sqlite:////proc/nope/study.db"],
+     "tune.storage=sqlite:////proc/nope/study.db: its folder /proc/nope cannot be created"),
+    (["tune", "tune.storage=sqlite://"], "an SQLite storage needs a file"),
+    (["tune", "tune.storage=foo://bar"], "database 'foo'; allowed sqlite, postgresql, mysql"),
+    (["tune", "tune.storage=notaurl"], "tune.storage='notaurl' is not a database URL"),
+    (["tune", "tune.storage=postgresql://u:p@127.0.0.1:1/db"], "cannot open it"),
+    (["simulate", "vehicle=nope.csv"], "nope.csv: no such file"),
+    (["train", "train.resume=/nonexistent/run"], "train.resume=/nonexistent/run: no config.yaml"),
+    (["report", "/nonexistent/dir"], "/nonexistent/dir is not a folder"),
+])
+def test_the_rest_of_the_class(args, message, tmp_path):
+    """The three a new user hit (a negative seed, an empty --cycles, an SQLite file where no
+    folder can be made) and the rest of their class: numbers out of range, empty lists, paths
+    and storage URLs, each one line before anything is written."""
+    assert_refused(args, message, tmp_path)
+
+
 @pytest.mark.parametrize("command", ["train", "simulate", "optimal", "tune"])
 def test_run_dir_that_cannot_be_created(command, tmp_path):
     blocker = tmp_path / "a_file"

@@ -230,7 +230,7 @@ def test_a_bad_action_map_names_the_allowed_ones():
         _env(_cs_cfg("env.action_map=kw"))
 
 
-def test_a_short_cs_training_ends_near_its_start_soc(short_cycle, tmp_path):
+def test_a_short_cs_training_ends_near_its_start_soc(short_cycle, tmp_path, quick_aecms):
     """Three episodes on 200 s of UDDS: the trained policy runs the engine (it is not the
     engine-off policy the paper's reward learns) and ends within the sustaining band; transfer
     --optimal scores it against DP from the same start."""
@@ -263,7 +263,7 @@ def test_a_short_cs_training_ends_near_its_start_soc(short_cycle, tmp_path):
 
     frame, _ = transfer(run_dir, [], optimal=True)
     start = run.init_soc(run.cycle)
-    assert set(frame.strategy) == {"rule", "rl_episode_1", "rl_final", "dp", "ecms"}
+    assert set(frame.strategy) == {"rule", "rl_episode_1", "rl_final", "dp", "ecms", "aecms"}
     np.testing.assert_allclose(frame.init_soc, start, atol=1e-12)
     dp_fuel = float(frame[frame.strategy == "dp"].soc_corrected_fuel_kwh.iloc[0])
     np.testing.assert_allclose(frame.optimum_share_pct,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from hev_rl.optimal import optimal, solve
 from hev_rl.optimal.problem import default_settings, make_problem
 from hev_rl.sim import physics as P
 from hev_rl.sim.cycle import Cycle
-from hev_rl.sim.run import METRIC_KEYS, batch_metrics, run_cycle
+from hev_rl.sim.run import METRIC_KEYS, batch_metrics, nominal_soc_prices, run_cycle
 from hev_rl.sim.vehicle import load_vehicle
 from hev_rl.simulate import resolve_cycle
 
@@ -32,14 +33,17 @@ LAUNCH = Cycle("launch", np.arange(7.0), np.array([0.0, 2.0, 5.0, 8.0, 10.0, 11.
 
 
 def brute_force_kwh(problem) -> float:
-    """The least cost over every action sequence of the grid, each simulated on the loop."""
+    """The least cost over every action sequence of the grid, each simulated on the loop: the
+    step costs (CD: fuel + battery output; CS: fuel) plus the miss penalty and the terminal
+    cost (CS: the end SOC at the problem's fixed prices, and the band's penalty)."""
     n_steps = len(problem.cycle) - 1
     sequences = np.array(list(itertools.product(problem.actions, repeat=n_steps)))
     starts = np.full(len(sequences), problem.init_soc)
     traces = run_cycle(problem.vehicle, problem.cycle, starts, P.ACTION, sequences)
     metrics = batch_metrics(problem.vehicle, problem.cycle, traces)
     miss_mps = np.maximum(problem.cycle.speed_mps - traces[..., P.MPS_ACH], 0.0).sum(axis=1)
-    cost_kj = (metrics[problem.objective] * 3600
+    step_metric = "fuel_kwh" if problem.charge_sustaining else "total_kwh"
+    cost_kj = (metrics[step_metric] * 3600
                + problem.settings.speed_miss_kj_per_mps * miss_mps
                + problem.terminal_kj(traces[:, -1, P.SOC]))
     return float(cost_kj.min()) / 3600
@@ -63,9 +67,11 @@ def test_dp_matches_brute_force_when_no_ramp_limit_binds(overrides, init_soc):
                                      **overrides})
     settings = default_settings(soc_points=2000, action_points=5, soc_band_margin=1e-3)
     problem = make_problem(veh, LAUNCH, init_soc, settings)
+    if problem.charge_sustaining:  # fixed end-SOC prices, so that brute force knows the cost
+        problem = replace(problem, soc_prices=nominal_soc_prices(veh))
     best_kwh = brute_force_kwh(problem)
     result = solve(problem, "dp")
-    assert result.objective_kwh + result.penalty_kwh == pytest.approx(best_kwh, rel=1e-6)
+    assert result.cost_kwh == pytest.approx(best_kwh, rel=1e-6)
     assert result.estimate_kwh == pytest.approx(best_kwh, rel=2e-3)
     assert result.estimate_kwh >= best_kwh * (1 - 1e-6)
     assert result.max_speed_miss_mps == 0
@@ -78,7 +84,7 @@ def test_dp_with_ramp_limits_is_bracketed_by_brute_force():
     problem = make_problem(veh, LAUNCH, None, default_settings(soc_points=2000, action_points=5))
     best_kwh = brute_force_kwh(problem)
     result = solve(problem, "dp")
-    simulated_kwh = result.objective_kwh + result.penalty_kwh
+    simulated_kwh = result.cost_kwh
     assert best_kwh <= simulated_kwh * (1 + 1e-12)
     assert result.estimate_kwh <= best_kwh * (1 + 1e-4)
     assert simulated_kwh == pytest.approx(best_kwh, rel=0.02)
@@ -102,7 +108,8 @@ def test_dp_beats_the_rule_charge_sustaining(prius_hwfet_cs):
 
 def test_forward_resimulation_matches_the_dp_estimate(prius_hwfet_cs):
     dp, _ = prius_hwfet_cs
-    assert dp.objective == "fuel_kwh" and dp.objective_kwh == dp.fuel_kwh
+    assert dp.objective == "soc_corrected_fuel_kwh"
+    assert dp.objective_kwh == dp.soc_corrected_fuel_kwh
     assert abs(dp.estimate_gap) < 0.005
     # The reported figures are the loop's: the actions re-simulated give the same traces.
     again = simulate("prius", "hwfet", dp.actions[1:], init_soc=dp.init_soc)
@@ -269,16 +276,11 @@ def _cs_on_wltp_head(db_id, folder, samples=301, **settings):
                                                                 **settings)
 
 
-# Four rows in the default run (an HEV of each make and window, a paper PHEV); all with -m slow.
-_BALANCE_ROWS = [row if row in (9, 12, 36, 55) else pytest.param(row, marks=pytest.mark.slow)
-                 for row in FASTSIM_HYBRID_ROWS]
-
-
-@pytest.mark.parametrize("db_id", _BALANCE_ROWS)
-def test_dp_and_ecms_end_charge_balanced_on_every_fastsim_hybrid(db_id, tmp_path):
+@pytest.mark.parametrize("db_id", (9, 12, 36, 55))  # an HEV of each make and window, a PHEV
+def test_dp_and_ecms_end_charge_balanced_on_wltp_s_first_200_s(db_id, tmp_path):
     """From the charge-sustaining start, on WLTP-C3's first 200 s: both end within cs_soc_tol of
     the start and on the trace. A coarse SOC grid (300 points) keeps it quick; the balance is a
-    constraint of both methods, whatever the grid."""
+    constraint of both methods, whatever the grid. (The whole cycle, every hybrid: below.)"""
     dp, ecms = _cs_on_wltp_head(db_id, tmp_path, samples=201, soc_points=300)
     tol = default_settings().cs_soc_tol
     for res in (dp, ecms):
@@ -288,12 +290,41 @@ def test_dp_and_ecms_end_charge_balanced_on_every_fastsim_hybrid(db_id, tmp_path
 
 @pytest.mark.slow
 @pytest.mark.parametrize("db_id", FASTSIM_HYBRID_ROWS)
-def test_dp_is_no_worse_than_ecms_on_every_fastsim_hybrid(db_id, tmp_path):
-    """At the default grid on WLTP-C3's first 300 s the DP, the optimum to grid accuracy, is not
-    beaten by ECMS, and its re-simulation is within 1 % of its estimate."""
-    dp, ecms = _cs_on_wltp_head(db_id, tmp_path)
-    assert dp.soc_corrected_fuel_kwh <= ecms.soc_corrected_fuel_kwh * 1.002
-    assert dp.estimate_gap is not None and abs(dp.estimate_gap) < 0.01
+def test_on_the_whole_wltp_every_fastsim_hybrid_ends_balanced_and_dp_is_the_optimum(db_id):
+    """From the charge-sustaining start (an HEV's mid-window, a PHEV's min_soc + 0.05) over the
+    whole of WLTP-C3: DP and ECMS end within cs_soc_tol of the start and on the trace, and the
+    DP, which minimises the SOC-corrected fuel every table scores, is not beaten by ECMS by more
+    than its stated grid error, and its re-simulation is within 0.5 % of its estimate. (From
+    min_soc + 0.05 the 1 kWh HEVs ended 0.05 high whatever the strategy: the last stop's
+    regeneration; and DP, free to end anywhere in the band, was beaten by ECMS in 60 of 75
+    benchmark cells on the SOC-corrected fuel.)"""
+    from hev_rl.optimal.dp import STATED_ERROR
+
+    dp = optimal(db_id, "wltp_c3", "dp", "cs")
+    ecms = optimal(db_id, "wltp_c3", "ecms", "cs")
+    for res in (dp, ecms):
+        assert res.balanced, (res.strategy, res.final_soc - res.init_soc)
+        assert res.max_speed_miss_mps < 0.1
+    assert dp.soc_corrected_fuel_kwh <= ecms.soc_corrected_fuel_kwh * (1 + STATED_ERROR)
+    assert abs(dp.estimate_gap) < 0.005
+
+
+@pytest.mark.parametrize("init_soc", [0.45, "cs"])
+def test_an_hev_that_cannot_end_balanced_is_said_so(init_soc):
+    """The 2016 KIA Optima Hybrid (row 10) on WLTP-C3: from min_soc + 0.05 no strategy ends
+    balanced (the last stop's regeneration), and `balance_note` says so, naming the cause; from
+    the charge-sustaining start (mid-window) DP ends balanced and there is nothing to say."""
+    from hev_rl.optimal import balance_note
+
+    cyc = resolve_cycle("wltp_c3")
+    dp = optimal(10, cyc, "dp", init_soc, soc_points=500)
+    note = balance_note(dp)
+    if init_soc == "cs":
+        assert dp.init_soc == pytest.approx(0.6) and dp.balanced and note is None
+    else:
+        assert not dp.balanced and dp.final_soc > dp.init_soc + 0.04
+        assert note.startswith("cannot end charge balanced on wltp_c3 from SOC 0.450")
+        assert "more charge comes back (braking" in note
 
 
 def test_dp_matches_brute_force_on_a_non_paper_hev():
@@ -301,7 +332,8 @@ def test_dp_matches_brute_force_on_a_non_paper_hev():
     veh = load_vehicle(9, {"fc_sec_to_peak_pwr": 1e-3, "mc_sec_to_peak_pwr": 1e-3})
     settings = default_settings(soc_points=2000, action_points=5, soc_band_margin=1e-3)
     problem = make_problem(veh, LAUNCH, 0.5 * (veh.min_soc + veh.max_soc), settings)
+    problem = replace(problem, soc_prices=nominal_soc_prices(veh))
     best_kwh = brute_force_kwh(problem)
     result = solve(problem, "dp")
-    assert result.objective_kwh + result.penalty_kwh == pytest.approx(best_kwh, rel=1e-6)
+    assert result.cost_kwh == pytest.approx(best_kwh, rel=1e-6)
     assert result.estimate_kwh >= best_kwh * (1 - 1e-6)

@@ -208,3 +208,14 @@ def test_rerun_cell_replaces_only_its_rows(peers, tmp_path):
     merged = peers.merge(path, rows("sac", 1, 9.0))
     fuel = merged.groupby(["algo", "seed"]).soc_corrected_fuel_kwh.agg(list).to_dict()
     assert fuel == {("sac", 0): [1.0, 1.0], ("sac", 1): [9.0, 9.0], ("td3", 0): [3.0, 3.0]}
+
+
+def test_a_partial_run_writes_to_a_folder_of_its_own(peers):
+    """The committed grid (outputs/peers) is only the whole grid's default: a run of fewer
+    learners, seeds, vehicles or cycles goes to outputs/peers/partial_<time>/."""
+    assert peers.parse_args(["--algos", "ours"]).out.parent == Path("outputs") / "peers"
+    assert peers.parse_args(["--algos", "ours"]).out.name.startswith("partial_")
+    assert peers.parse_args(["--seeds", "0", "--vehicles", "prius"]).out.name.startswith(
+        "partial_")
+    assert peers.parse_args([]).out == Path("outputs") / "peers"
+    assert peers.parse_args(["--algos", "ours", "--out", "x"]).out == Path("x")

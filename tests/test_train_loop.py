@@ -235,18 +235,33 @@ def _wait_for(path: Path, proc: subprocess.Popen) -> None:
         time.sleep(0.05)
 
 
+OUTSIDE_EPISODES = 6  # episode 1 to time the machine by, then five to land a SIGINT in
+
+
+@pytest.fixture(scope="module")
+def uninterrupted_long(minute_cycle, tmp_path_factory):
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(train_module, "_write_figures", lambda *args, **kwargs: None)
+        return train(compose("train", quick(minute_cycle, tmp_path_factory.mktemp("ref6") / "run",
+                                            f"train.episodes={OUTSIDE_EPISODES}")))
+
+
 @pytest.mark.slow
-def test_sigint_from_outside_at_random_moments_then_resume(minute_cycle, uninterrupted,
+def test_sigint_from_outside_at_random_moments_then_resume(minute_cycle, uninterrupted_long,
                                                            tmp_path, no_figures):
-    """Ctrl-C sent by another process at random moments of the second episode (or later)."""
+    """Ctrl-C sent by another process at random moments after the first episode. The moment is
+    a random share of two episodes' time, timed on this machine by the first episode's own
+    wall_s (its metrics.csv row): the later episodes, with the learner running, take longer
+    than the first, so the signal lands within episodes 2-4 of 6 on a fast or a slow machine."""
     draw = random.Random(7)
     in_the_loop = 0
     for attempt in range(3):
         run = tmp_path / f"run{attempt}"
-        proc = _cli_train(*quick(minute_cycle, run))
+        proc = _cli_train(*quick(minute_cycle, run, f"train.episodes={OUTSIDE_EPISODES}"))
         # metrics.csv appears at episode 1's end, before its checkpoint: the loop is running
         _wait_for(run / "metrics.csv", proc)
-        time.sleep(draw.uniform(0.0, 0.5))
+        episode_s = float(pd.read_csv(run / "metrics.csv").wall_s.iloc[0])
+        time.sleep(draw.uniform(0.0, 2.0) * episode_s)
         proc.send_signal(signal.SIGINT)
         _, stderr = proc.communicate(timeout=600)
         # 130 and "interrupted in episode": stopped in the loop; 130 alone: in the figures
@@ -257,8 +272,10 @@ def test_sigint_from_outside_at_random_moments_then_resume(minute_cycle, uninter
         if proc.returncode == 130:
             resume = [f"train.resume={run}", "train.progress=false"]
             train(compose("train", resume), resume)
-        assert_same_run(run, uninterrupted)
-    assert in_the_loop  # else the attempts tested nothing
+        assert_same_run(run, uninterrupted_long)
+    # at least one landed in the loop (else the attempts tested nothing); with the timing above
+    # all three do, unless the machine slowed down by half during episode 1 alone
+    assert in_the_loop
 
 
 @pytest.mark.slow

@@ -109,7 +109,8 @@ def test_a_run_saved_before_the_shield_is_read_unshielded(trained, tmp_path):
 
 
 @pytest.mark.slow  # 16 s: kept out of the 4-minute default run (tests/test_trips.py covers trips)
-def test_transfer_on_a_trip_weights_fuel_by_the_utility_factor_and_draws_the_trip(trained):
+def test_transfer_on_a_trip_weights_fuel_by_the_utility_factor_and_draws_the_trip(trained,
+                                                                                 quick_aecms):
     """A two-part trip with --optimal: the J2841-weighted columns, recomputed here from each
     strategy's own fuel, and the trip figure."""
     import numpy as np
@@ -130,7 +131,7 @@ def test_transfer_on_a_trip_weights_fuel_by_the_utility_factor_and_draws_the_tri
     frame = pd.read_csv(run / "transfer.csv")
     trip = load_cycle(spec)
     rows = frame[frame.cycle == trip.name].set_index("strategy")
-    assert {"rule", "rl_final", "dp", "ecms"} <= set(rows.index)
+    assert {"rule", "rl_final", "dp", "ecms", "aecms"} <= set(rows.index)
     cs = simulate("prius", trip, "rule", init_soc=0.25 + 0.05)
     cs_rate = cs.soc_corrected_fuel_kwh / trip.distance_km
     rule = simulate("prius", trip, "rule")

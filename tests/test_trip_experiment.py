@@ -217,7 +217,7 @@ def test_bad_trip_input_at_the_command_line_is_one_line_exit_2_and_writes_nothin
 
 
 @pytest.mark.slow
-def test_a_short_trip_training_is_scored_from_full_against_dp(cycle_head, tmp_path):
+def test_a_short_trip_training_is_scored_from_full_against_dp(cycle_head, tmp_path, quick_aecms):
     """Two episodes on a trip of three 200-s UDDS heads: the run starts full, and transfer
     --optimal scores it beside the rule, DP and ECMS from that same start."""
     from hev_rl.train import train
@@ -232,7 +232,7 @@ def test_a_short_trip_training_is_scored_from_full_against_dp(cycle_head, tmp_pa
     run = open_run(run_dir)
     assert run.init_soc(run.cycle) == run.vehicle.max_soc
     frame, _ = transfer(run_dir, [], optimal=True)
-    assert {"rule", "rl_final", "dp", "ecms"} <= set(frame.strategy)
+    assert {"rule", "rl_final", "dp", "ecms", "aecms"} <= set(frame.strategy)
     np.testing.assert_allclose(frame.init_soc, run.vehicle.max_soc, atol=1e-12)
 
 

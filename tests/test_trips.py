@@ -202,7 +202,7 @@ def test_dp_on_a_two_cycle_trip_matches_brute_force():
                                                              soc_band_margin=1e-3))
     best_kwh = brute_force_kwh(problem)
     result = solve(problem, "dp")
-    assert result.objective_kwh + result.penalty_kwh == pytest.approx(best_kwh, rel=1e-6)
+    assert result.cost_kwh == pytest.approx(best_kwh, rel=1e-6)
     assert result.max_speed_miss_mps == 0 and result.fuel_kwh > 0
     assert result.estimate_kwh == pytest.approx(best_kwh, rel=2e-3)
 

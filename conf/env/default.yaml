@@ -1,6 +1,8 @@
 # The RL environment (hev_rl/PowerSplit-v0): one episode is one pass over the drive cycle.
 # Initial SOC: null = FASTSim's start (max_soc for PHEVs, charge-balanced for HEVs), a number,
-# or "cs" for a charge-sustaining start at min_soc + cs_soc_margin.
+# or "cs" for a charge-sustaining start: min_soc + cs_soc_margin for a plug-in hybrid, the middle
+# of the SOC window for an HEV (hev_rl.sim.run.cs_start_soc: a 1 kWh battery needs room for the
+# last stop's regeneration).
 init_soc: null
 cs_soc_margin: 0.05
 # Action: the engine's share of the cycle power, a = p_engine / p_cycle in [0, a_max]; the agent
@@ -26,7 +28,7 @@ observe_powertrain: false
 # paper's state.
 preview_s: 0
 # SOC feature: "window" maps the vehicle's SOC window to [0, 1] (the paper); "band" gives
-# (soc - target) / soc_band_halfwidth around the charge-sustaining target min_soc + cs_soc_margin,
+# (soc - target) / soc_band_halfwidth around the charge-sustaining target (the "cs" start),
 # where a sustaining run spends its time (over the window it would move in 0-0.08); "trip" gives
 # (soc - reference) / soc_band_halfwidth around the trip reference of reward.soc_ref=trip (which
 # it needs): the deviation the equivalent-fuel reward's feedback prices.

@@ -40,19 +40,31 @@ class OptimalResult(Result):
     objective: str = "total_kwh"     # the metric the method minimised
     objective_kwh: float = 0.0       # its simulated value
     penalty_kwh: float = 0.0         # speed-miss and terminal penalties of the simulated run
+    cost_kwh: float = 0.0            # the method's own cost of the simulated run (DP: fuel +
+                                     # the end SOC at the prices solved with + penalties)
+    soc_prices: tuple[float, float] | None = None  # DP, CS: kJ per SOC gained / lost it used
     estimate_kwh: float | None = None  # DP: cost-to-go at the start (lower bound, to grid error)
-    equivalence_factor: float | None = None  # ECMS: s
+    equivalence_factor: float | None = None  # ECMS: s; A-ECMS: s0
     ecms_on_target: bool | None = None  # ECMS: the SOC it aimed at is within cs_soc_tol
+    aecms: dict[str, Any] | None = None  # A-ECMS: its calibration (hev_rl.optimal.aecms)
     soc_band: tuple[float, float] = (0.0, 0.0)  # DP grid range
+    cs_soc_tol: float = 0.0          # the charge-sustaining tolerance solved for
     backward_passes: int | None = None  # DP: backward passes made (grid.backward_passes)
     solve_s: float = 0.0             # wall time of the solve
 
     @property
     def estimate_gap(self) -> float | None:
-        """(simulated objective + penalties) / DP estimate - 1."""
+        """(simulated cost) / DP estimate - 1, both in the DP's own terms (`cost_kwh`)."""
         if self.estimate_kwh is None or self.estimate_kwh == 0:
             return None
-        return (self.objective_kwh + self.penalty_kwh) / self.estimate_kwh - 1.0
+        return self.cost_kwh / self.estimate_kwh - 1.0
+
+    @property
+    def balanced(self) -> bool | None:
+        """Charge sustaining: whether the run ends within cs_soc_tol of its start (None: CD)."""
+        if not self.charge_sustaining:
+            return None
+        return bool(abs(self.final_soc - self.init_soc) <= self.cs_soc_tol + 1e-9)
 
     def to_frame(self) -> pd.DataFrame:
         frame = super().to_frame()
@@ -66,10 +78,32 @@ class OptimalResult(Result):
         if self.estimate_kwh is not None:
             extra |= {"dp_estimate_kwh": self.estimate_kwh, "dp_estimate_gap": self.estimate_gap,
                       "dp_soc_band": list(self.soc_band), "dp_backward_passes": self.backward_passes}
-        if self.equivalence_factor is not None:
+        if self.equivalence_factor is not None and self.aecms is None:
             extra |= {"ecms_equivalence_factor": self.equivalence_factor,
                       "ecms_on_target": self.ecms_on_target}
+        if self.aecms is not None:
+            extra |= {f"aecms_{k}": v for k, v in self.aecms.items()}
         return {**super().summary(), **extra, "solve_s": self.solve_s}
+
+
+def balance_note(dp: OptimalResult) -> str | None:
+    """Where a charge-sustaining DP (the optimum) does not end within cs_soc_tol of its start,
+    one plain line saying so and why (no strategy can end balanced there); else None."""
+    if dp.strategy != "dp" or dp.balanced is not False:
+        return None
+    change = dp.final_soc - dp.init_soc
+    if dp.max_speed_miss_mps > 0.1:
+        why = (f"holding the trace (it still falls {dp.max_speed_miss_mps:.2f} m/s behind) takes "
+               "priority over the charge")
+    elif change > 0:
+        why = ("more charge comes back (braking, the engine's least load) than the battery could "
+               "give out before it")
+    else:
+        why = ("the cycle draws more charge (the motor, the aux load) than the engine can put "
+               "back giving at most env.a_max x the cycle power")
+    return (f"cannot end charge balanced on {dp.cycle.name} from SOC {dp.init_soc:.3f}: DP, the "
+            f"optimum, ends {change:+.4f} from it (tolerance {dp.cs_soc_tol}), because {why}; "
+            "no strategy can, so compare SOC-corrected fuel")
 
 
 def check_method(method: Any) -> str:
@@ -86,26 +120,43 @@ def solve(problem: Problem, method: str) -> OptimalResult:
 
     check_method(method)
     start = time.perf_counter()
-    estimate_kwh = s = on_target = passes = None
-    if method == "dp":
+    estimate_kwh = s = on_target = passes = calibration = None
+    solved = problem
+    veh, cyc = problem.vehicle, problem.cycle
+    if method == "aecms":
+        from hev_rl.optimal.aecms import run_aecms
+
+        # In the preset's environment (its map and shield), not the benchmark's ACTION grid:
+        # the traces are its own run's.
+        res, actions, calib = run_aecms(veh, cyc, trip=not problem.charge_sustaining,
+                                        init_soc=problem.init_soc)
+        traces = res.traces[None]
+        s, calibration = calib.equivalence_factor, calib.summary()
+    elif method == "dp":
         dp = solve_dp(problem)
         actions, estimate_kwh, passes = dp.actions, dp.estimate_kj / 3600.0, dp.backward_passes
+        solved = dp.problem
     else:
         ecms = solve_ecms(problem)
         actions, s, on_target = ecms.actions, ecms.equivalence_factor, ecms.balanced
     solve_s = time.perf_counter() - start
-    veh, cyc = problem.vehicle, problem.cycle
-    traces = run_cycle(veh, cyc, problem.init_soc, P.ACTION, actions)
+    if method != "aecms":
+        traces = run_cycle(veh, cyc, problem.init_soc, P.ACTION, actions)
     metrics = {k: float(v[0]) for k, v in batch_metrics(veh, cyc, traces).items()}
     miss_mps = float(np.maximum(cyc.speed_mps - traces[0, :, P.MPS_ACH], 0.0).sum())
+    final_soc = traces[0, -1, P.SOC]
     penalty_kj = (problem.settings.speed_miss_kj_per_mps * miss_mps
-                  + float(problem.terminal_kj(traces[0, -1, P.SOC])))
+                  + float(problem.terminal_penalty_kj(final_soc)))
+    cost_kj = metrics["fuel_kwh" if problem.charge_sustaining else "total_kwh"] * 3600.0 \
+        + penalty_kj + float(solved.terminal_price_kj(final_soc))
     return OptimalResult(
         vehicle=veh, cycle=cyc, strategy=method, traces=traces[0], metrics=metrics,
         actions=actions, charge_sustaining=problem.charge_sustaining,
         objective=problem.objective, objective_kwh=metrics[problem.objective],
-        penalty_kwh=penalty_kj / 3600.0, estimate_kwh=estimate_kwh, equivalence_factor=s,
-        ecms_on_target=on_target,
+        penalty_kwh=penalty_kj / 3600.0, cost_kwh=cost_kj / 3600.0,
+        soc_prices=solved.soc_prices if method == "dp" else None,
+        cs_soc_tol=problem.settings.cs_soc_tol, estimate_kwh=estimate_kwh, equivalence_factor=s,
+        ecms_on_target=on_target, aecms=calibration,
         soc_band=(float(problem.soc_grid[0]), float(problem.soc_grid[-1])), solve_s=solve_s,
         backward_passes=passes,
     )
@@ -115,10 +166,12 @@ def optimal(vehicle: str | int | Vehicle, cycle: str | Path | Cycle, method: str
             init_soc: float | str | None = None, **settings: Any) -> OptimalResult:
     """The optimal power split of `vehicle` on `cycle`, simulated on the loop.
 
-    method: "dp" (dynamic programming, the global optimum to grid accuracy) or "ecms".
+    method: "dp" (dynamic programming, the global optimum to grid accuracy), "ecms" (its s
+    bisected on the very cycle it drives) or "aecms" (causal adaptive ECMS, calibrated on
+    training data: hev_rl/optimal/aecms.py).
     init_soc: None = charge depleting from FASTSim's start, minimising fuel + battery energy;
-    a SOC or "cs" (min_soc + env.cs_soc_margin) = charge sustaining, minimising fuel with the
-    final SOC within cs_soc_tol of the start.
+    a SOC or "cs" (`hev_rl.sim.run.cs_start_soc`) = charge sustaining, minimising the
+    SOC-corrected fuel with the final SOC within cs_soc_tol of the start.
     settings: any field of `Settings` (e.g. soc_points=1000), else conf/optimal.yaml's.
     """
     from hev_rl.simulate import resolve_cycle, resolve_vehicle

@@ -31,20 +31,39 @@ estimate 18.98 kWh against 19.07 simulated, plus 5.3 kWh of miss penalty: "+28.5
 Neither is grid resolution: with instant ramps the same grid's estimate is within 0.01 % of its
 forward run over the whole trip.
 
+Charge sustaining, the end SOC's price (`Problem.terminal_price_kj`): what FASTSim's SOC
+correction charges for the change, at the prices of a run's own average efficiencies. The first
+solve takes `nominal_soc_prices` (peak efficiencies); the run it finds gives its own prices, and
+while those differ from the ones solved with by more than `PRICE_TOLERANCE` the DP solves again
+with them (at most `PRICE_SOLVES` solves). So the DP minimises the metric every table scores,
+linearised at its own run.
+
 Cost: about one `step_one` per grid point and step, since most points reuse the rows of one
 reference SOC (`kernels.backward_induction`); WLTP-C3 at the default grid takes about 1.5 s
-(`scripts/bench_dp.py`).
+per solve (`scripts/bench_dp.py`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from hev_rl.optimal import kernels as K
 from hev_rl.optimal.problem import Problem
 from hev_rl.sim import physics as P
+from hev_rl.sim.run import nominal_soc_prices, soc_correction_prices
+
+# Charge sustaining: solve again while the run's own SOC prices differ from those solved with by
+# more than this share, at most PRICE_SOLVES solves in all (the end SOC moves by at most
+# cs_soc_tol, so a price off by 1 % moves the objective by about 3e-5 kWh per kWh of battery).
+PRICE_TOLERANCE = 0.01
+PRICE_SOLVES = 3
+# The DP's stated grid error on the SOC-corrected fuel: the most that a 4 x finer SOC grid and a
+# 4 x finer action grid moved it on the charge-sustaining benchmark's 25 cells
+# (scripts/dp_accuracy.py, scripts/results/dp_accuracy.txt: at most 0.078 %, rounded up). A
+# strategy below the default DP by more than this has found what its grid misses.
+STATED_ERROR = 0.001
 
 
 @dataclass(frozen=True)
@@ -54,6 +73,8 @@ class DpSolution:
     estimate_kj: float        # the DP's own cost estimate from the start (step costs + terminal)
     forward_cost_kj: float    # the same cost, summed over the forward pass
     backward_passes: int = 1  # 1: the relaxed pass only; 2: and one refining pass
+    problem: Problem | None = None  # what was solved (CS: with the end SOC's prices it used)
+    solves: int = 1           # CS: solves made to settle the end SOC's prices
 
 
 def relaxed_hidden_rows(problem: Problem) -> np.ndarray:
@@ -100,6 +121,31 @@ def forward(problem: Problem, cost_to_go: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 def solve_dp(problem: Problem) -> DpSolution:
+    """The DP solution of `problem`; charge sustaining without given `soc_prices`, with the
+    end SOC priced at its own run's prices (see the module docstring)."""
+    if not problem.charge_sustaining or problem.soc_prices is not None:
+        return _solve_on_grid(problem)
+    prices = nominal_soc_prices(problem.vehicle)
+    for solves in range(1, PRICE_SOLVES + 1):
+        priced = replace(problem, soc_prices=prices)
+        solution = _solve_on_grid(priced)
+        traces = _simulated(priced, solution.actions)
+        found = tuple(float(p[0]) for p in soc_correction_prices(problem.vehicle, traces[None]))
+        settled = all(abs(new - old) <= PRICE_TOLERANCE * abs(old)
+                      for new, old in zip(found, prices, strict=True))
+        if settled or solves == PRICE_SOLVES:
+            return replace(solution, solves=solves)
+        prices = found
+    raise AssertionError("unreachable")
+
+
+def _simulated(problem: Problem, actions: np.ndarray) -> np.ndarray:
+    from hev_rl.sim.run import run_cycle
+
+    return run_cycle(problem.vehicle, problem.cycle, problem.init_soc, P.ACTION, actions)[0]
+
+
+def _solve_on_grid(problem: Problem) -> DpSolution:
     """Backward, forward; then, while the forward cost is more than `grid.refine_gap` above
     the estimate (and `grid.backward_passes` allow), another backward pass whose hidden state is
     the last forward run's own (its engine and motor power, so their ramps bind as they did
@@ -118,4 +164,4 @@ def solve_dp(problem: Problem) -> DpSolution:
         estimate_kj = float(np.interp(problem.init_soc, problem.soc_grid, cost_to_go[0]))
         traces, actions, forward_kj = forward(problem, cost_to_go)
         passes += 1
-    return DpSolution(actions, cost_to_go, estimate_kj, forward_kj, passes)
+    return DpSolution(actions, cost_to_go, estimate_kj, forward_kj, passes, problem)

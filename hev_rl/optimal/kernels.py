@@ -235,3 +235,25 @@ def closed_loop(veh, time_s, cyc_mps, sin_slope, cos_slope, init_soc, actions, e
                 break  # no traction demand: every action gives the engine nothing
         total_kj += best_step_kj
     return total_kj
+
+
+@_jit
+def greedy_choice(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, shares, mode, s,
+                  miss_price_kj_per_mps):
+    """Per run b, the index of the candidate engine share (shares[b, k]) of least
+    (fc_kw_in + s[b] x ess_kw_out) x dt + miss price x speed miss for the step from row prev[b],
+    each candidate stepped on the loop in `mode` (the env's shield); ties go to the lower k.
+    Adaptive ECMS's step (`PowerSplitEnv.greedy_actions`)."""
+    n_runs, n_candidates = shares.shape
+    out = np.empty(P.N_SIGNALS)
+    best = np.zeros(n_runs, dtype=np.int64)
+    for b in range(n_runs):
+        least = np.inf
+        for k in range(n_candidates):
+            P.step_one(veh, dt_s[b], cyc_mps[b], sin_slope[b], cos_slope[b], prev[b],
+                       shares[b, k], mode, out)
+            cost = step_cost_kj(out, cyc_mps[b], dt_s[b], s[b], miss_price_kj_per_mps)
+            if cost < least:
+                least = cost
+                best[b] = k
+    return best

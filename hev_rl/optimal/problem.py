@@ -3,8 +3,18 @@
 Two problems, chosen by the start:
   charge depleting (CD)   init_soc=None: FASTSim's start (max_soc for PHEVs); minimise the energy
                           the reward charges, sum((fc_kw_in + ess_kw_out) * dt), SOC free at the end
-  charge sustaining (CS)  init_soc given: minimise fuel, sum(fc_kw_in * dt), with the final SOC
-                          within cs_soc_tol of the initial SOC
+  charge sustaining (CS)  init_soc given: minimise the SOC-corrected fuel, what every table
+                          scores: fuel, sum(fc_kw_in * dt), plus the end SOC's change priced as
+                          FASTSim's correction prices it (`soc_correction_prices`: a gain
+                          credited, a loss charged at a higher price), with the final SOC within
+                          cs_soc_tol of the initial SOC
+
+Why the price and not the band alone: with a free end anywhere within cs_soc_tol, DP ended at
+the band's bottom (0.001 below the start, Prius on WLTP-C3's first 300 s), where its fuel is
+least, and the correction charged that 0.001 at 0.028 kWh: ECMS, ending on the start, scored
+1.7 % below "the optimum". The correction's prices come from a run's own average efficiencies,
+which the DP cannot know before it has a run: it starts from `nominal_soc_prices` and re-solves
+with its own run's prices until they move by less than 1 % (`dp.solve_dp`).
 """
 
 from __future__ import annotations
@@ -19,10 +29,19 @@ import numpy as np
 from hev_rl.errors import HevRlError
 from hev_rl.sim import physics as P
 from hev_rl.sim.cycle import Cycle
-from hev_rl.sim.run import check_init_soc, cs_start_soc, default_init_soc, is_cs, run_cycle
+from hev_rl.sim.run import (
+    check_init_soc,
+    cs_start_soc,
+    default_init_soc,
+    is_cs,
+    nominal_soc_prices,
+    run_cycle,
+)
 from hev_rl.sim.vehicle import Vehicle
 
-METHODS = ("dp", "ecms")
+# dp: the optimum (to grid accuracy); ecms: s bisected on the very cycle it drives (it knows that
+# cycle's future); aecms: causal adaptive ECMS, calibrated on training data (hev_rl/optimal/aecms.py)
+METHODS = ("dp", "ecms", "aecms")
 
 
 @dataclass(frozen=True)
@@ -70,6 +89,10 @@ class Settings:
         for name in ("soc_band_margin", "cs_soc_margin", "ecms_s_low", "ecms_s_high",
                      "ecms_soc_feedback"):
             _check_number(name, getattr(self, name), positive=False)
+        for name in ("cs_soc_tol", "cs_soc_margin"):
+            if not float(getattr(self, name)) < 1:
+                raise HevRlError(f"{KEYS[name]}={getattr(self, name)!r}: a SOC share, must be "
+                                 "below 1")
         if not self.ecms_s_low < self.ecms_s_high:
             raise HevRlError(f"ecms.s_low={self.ecms_s_low} must be below "
                              f"ecms.s_high={self.ecms_s_high}")
@@ -135,10 +158,14 @@ class Problem:
     settings: Settings
     actions: np.ndarray   # the action grid, engine power / cycle power
     soc_grid: np.ndarray  # the DP's SOC grid over the reachable band
+    # CS: the fuel kJ credited per unit of SOC gained and charged per unit lost at the end
+    # (`soc_correction_prices`); None: the DP finds them (`dp.solve_dp`).
+    soc_prices: tuple[float, float] | None = None
 
     @property
     def objective(self) -> str:
-        return "fuel_kwh" if self.charge_sustaining else "total_kwh"
+        """The metric minimised: the reward's energy (CD) or the SOC-corrected fuel (CS)."""
+        return "soc_corrected_fuel_kwh" if self.charge_sustaining else "total_kwh"
 
     @property
     def ess_weight(self) -> float:
@@ -147,8 +174,23 @@ class Problem:
         return 0.0 if self.charge_sustaining else 1.0
 
     def terminal_kj(self, soc: np.ndarray | float) -> np.ndarray:
-        """Cost of ending at `soc`: 0 in CD; in CS, 0 within the tolerance and rising steeply
-        (linearly, so that it interpolates exactly between grid points) outside it."""
+        """The DP's cost of ending at `soc`: `terminal_price_kj` + `terminal_penalty_kj`."""
+        return self.terminal_price_kj(soc) + self.terminal_penalty_kj(soc)
+
+    def terminal_price_kj(self, soc: np.ndarray | float) -> np.ndarray:
+        """CS: the end SOC's change from the start priced as the SOC correction prices it
+        (`soc_prices`, else `nominal_soc_prices`): a gain credited (negative), a loss charged;
+        0 in CD. Linear on each side, so that it interpolates exactly between grid points."""
+        soc = np.asarray(soc, dtype=np.float64)
+        if not self.charge_sustaining:
+            return np.zeros_like(soc)
+        gain, loss = self.soc_prices or nominal_soc_prices(self.vehicle)
+        change = soc - self.init_soc
+        return -change * np.where(change >= 0, gain, loss)
+
+    def terminal_penalty_kj(self, soc: np.ndarray | float) -> np.ndarray:
+        """CS: 0 within cs_soc_tol of the start and rising steeply (linearly) outside it; 0 in
+        CD."""
         soc = np.asarray(soc, dtype=np.float64)
         if not self.charge_sustaining:
             return np.zeros_like(soc)

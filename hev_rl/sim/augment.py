@@ -52,9 +52,8 @@ def compress_time(cyc: Cycle, factor: float) -> Cycle:
 
 def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
                        ) -> Callable[[np.random.Generator], Cycle] | None:
-    """A function rng -> training cycle per `train.cycle_augment`, or None when disabled."""
-    if not cfg.get("enabled"):
-        return None
+    """A function rng -> training cycle per `train.cycle_augment`, or None when disabled (the
+    settings are checked either way: a bad value is refused even while it is off)."""
     extra = [load_cycle(name) for name in (cfg.get("concat") or [])]
     crop_min = float(cfg.get("crop_min_fraction", 1.0))
     noise_std = float(cfg.get("speed_noise_std_mps", 0.0))
@@ -73,7 +72,12 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
     if not 0 <= time_scale_share <= 1:
         raise HevRlError(f"train.cycle_augment.time_scale_share={time_scale_share}: must be in "
                          "[0, 1]")
+    if smoothing < 1:
+        raise HevRlError(f"train.cycle_augment.noise_smoothing_s={smoothing}: must be a whole "
+                         "number of seconds >= 1")
     trip_parts, trip_min, trip_max = _trip_sampling(cfg)
+    if not cfg.get("enabled"):
+        return None
 
     def sample(rng: np.random.Generator) -> Cycle:
         cyc = base

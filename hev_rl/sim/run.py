@@ -52,10 +52,20 @@ def check_init_soc(veh: Vehicle, init_soc: float) -> float:
 
 
 def cs_start_soc(veh: Vehicle, cs_soc_margin: float) -> float:
-    """The charge-sustaining start (init_soc = "cs"): min_soc + cs_soc_margin, where a plug-in
-    hybrid sustains once its battery is spent; the middle of the window if that is narrower than
-    two margins (an HEV's window can be), so that the start leaves room both ways."""
-    if veh.max_soc - veh.min_soc < 2 * cs_soc_margin:
+    """The charge-sustaining start (init_soc = "cs").
+
+    A plug-in hybrid: min_soc + cs_soc_margin, where it sustains once its battery is spent (the
+    middle of the window if that is narrower than two margins, so that the start leaves room
+    both ways).
+
+    An HEV: the middle of its window. It has no spent state to start from, and a battery of
+    about 1 kWh: from min_soc + 0.05 the braking into WLTP-C3's last stop returns more charge
+    than the window lets it draw down before (the 2016 KIA Optima Hybrid, DB row 10: DP, ECMS,
+    the agent and all-electric all ended at 0.508 from 0.450); from mid-window DP and ECMS end
+    within cs_soc_tol on every cycle but a few (tests/test_optimal.py). FASTSim's own HEV runs
+    start mid-window too, before it iterates to the rule's balance point (`default_init_soc`),
+    which depends on the cycle and on the rule."""
+    if veh.powertrain == "HEV" or veh.max_soc - veh.min_soc < 2 * cs_soc_margin:
         return check_init_soc(veh, 0.5 * (veh.min_soc + veh.max_soc))
     return check_init_soc(veh, veh.min_soc + cs_soc_margin)
 
@@ -160,15 +170,16 @@ def _masked_ratio(mask: np.ndarray, numer: np.ndarray, denom: np.ndarray,
     return np.where(mask.any(axis=-1) & (den != 0), ratio, default)
 
 
-def soc_corrected_fuel_kj(veh: Vehicle, traces: np.ndarray, fuel_kj: np.ndarray) -> np.ndarray:
-    """Fuel plus the fuel-equivalent of the SOC change (FASTSim's estimate), per run.
+def soc_correction_prices(veh: Vehicle, traces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """What FASTSim's `estimate_soc_corrected_fuel_kJ` prices a unit of SOC at, per run
+    (traces (B, T, N)): (fuel kJ credited per unit of SOC gained, fuel kJ charged per unit of
+    SOC lost). A gain is the fuel it spares, driving through the battery, motor and
+    transmission at the run's own average discharge efficiencies; a loss is the fuel that would
+    restore it, through the engine and the motor at the run's average efficiencies.
 
-    The average efficiencies are those of the run itself. Where the engine never ran, its peak
-    efficiency stands in (FASTSim's formula is 0/0 there): the cheapest fuel the engine could
-    have spent to restore the charge, so the correction errs low rather than high.
-    """
-    if veh.no_elec_sys or veh.params["fc_max_kw"] == 0:
-        return fuel_kj
+    The averages are those of the run itself. Where the engine never ran, its peak efficiency
+    stands in (FASTSim's formula is 0/0 there): the cheapest fuel the engine could have spent to
+    restore the charge, so the correction errs low rather than high."""
     t = traces
     mc_mech, mc_elec = t[..., P.MC_MECH_KW_OUT], t[..., P.MC_ELEC_KW_IN]
     n = t.shape[0]
@@ -180,12 +191,30 @@ def soc_corrected_fuel_kj(veh: Vehicle, traces: np.ndarray, fuel_kj: np.ndarray)
     fc_eff = _masked_ratio(t[..., P.TRANS_KW_IN] > 0, t[..., P.FC_KW_OUT], t[..., P.FC_KW_IN],
                            fc_total_eff)
     fc_eff = np.where(fc_eff > 0, fc_eff, veh.fc_peak_eff)
-    delta_soc = t[:, -1, P.SOC] - t[:, 0, P.SOC]
     ess_eff = math.sqrt(veh.ess_round_trip_eff)
     kj_per_soc_gain = (veh.ess_max_kwh * 3600 * ess_eff * mc_dis_eff * ess_traction_frac) / fc_eff
     kj_per_soc_loss = (veh.ess_max_kwh * 3600) / (ess_eff * mc_chg_eff * fc_eff)
-    k = np.where(delta_soc >= 0, kj_per_soc_gain, kj_per_soc_loss)
-    return fuel_kj - delta_soc * k
+    return kj_per_soc_gain, kj_per_soc_loss
+
+
+def nominal_soc_prices(veh: Vehicle) -> tuple[float, float]:
+    """`soc_correction_prices` with every average at its peak: the motor's both ways, all of
+    the battery's output to traction, the engine's peak efficiency (a first guess, before a
+    run's own averages are known)."""
+    ess_eff = math.sqrt(veh.ess_round_trip_eff)
+    kwh = veh.ess_max_kwh * 3600
+    return (kwh * ess_eff * veh.mc_peak_eff / veh.fc_peak_eff,
+            kwh / (ess_eff * veh.mc_peak_eff * veh.fc_peak_eff))
+
+
+def soc_corrected_fuel_kj(veh: Vehicle, traces: np.ndarray, fuel_kj: np.ndarray) -> np.ndarray:
+    """Fuel plus the fuel-equivalent of the SOC change (FASTSim's estimate), per run: the
+    change priced by `soc_correction_prices`."""
+    if veh.no_elec_sys or veh.params["fc_max_kw"] == 0:
+        return fuel_kj
+    gain, loss = soc_correction_prices(veh, traces)
+    delta_soc = traces[:, -1, P.SOC] - traces[:, 0, P.SOC]
+    return fuel_kj - delta_soc * np.where(delta_soc >= 0, gain, loss)
 
 
 def energy_audit(veh: Vehicle, cyc: Cycle, traces: np.ndarray) -> np.ndarray:

@@ -244,6 +244,8 @@ class Vehicle:
     db_id: int | None
     params: Mapping[str, Any]
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    # The FASTSim vehicle file it was read from (absolute path; None: a DB row).
+    file: str | None = None
     # derived
     veh_kg: float = 0.0
     max_trac_mps2: float = 0.0
@@ -314,9 +316,10 @@ class Vehicle:
         return _slug(self.scenario_name)
 
     def describe(self) -> dict[str, Any]:
-        """The identity of the vehicle for configs and checkpoints (DB row and overrides)."""
+        """The identity of the vehicle for configs and checkpoints (DB row or file, and
+        overrides)."""
         return {"db_id": self.db_id, "scenario_name": self.scenario_name,
-                "overrides": dict(self.overrides)}
+                "overrides": dict(self.overrides), "file": self.file}
 
 
 def _slug(text: str) -> str:
@@ -399,7 +402,7 @@ def _validate(params: Mapping[str, Any]) -> None:
 
 
 def make_vehicle(scenario_name: str, params: Mapping[str, Any], db_id: int | None = None,
-                 overrides: Mapping[str, Any] | None = None) -> Vehicle:
+                 overrides: Mapping[str, Any] | None = None, file: str | None = None) -> Vehicle:
     """Derive a vehicle from its input parameters (FASTSim's `set_derived`, `set_veh_mass`)."""
     p = dict(params)
     if p.get("fc_pwr_out_perc") is None:
@@ -446,7 +449,7 @@ def make_vehicle(scenario_name: str, params: Mapping[str, Any], db_id: int | Non
 
     veh = Vehicle(
         scenario_name=scenario_name, db_id=db_id, params=p, overrides=dict(overrides or {}),
-        veh_kg=veh_kg, max_trac_mps2=max_trac_mps2, no_elec_sys=bool(no_elec_sys),
+        file=file, veh_kg=veh_kg, max_trac_mps2=max_trac_mps2, no_elec_sys=bool(no_elec_sys),
         no_elec_aux=bool(no_elec_aux), fc_kw_out_array=fc_kw_out_array,
         fc_eff_array=fc_eff_array, mc_kw_out_array=mc_kw_out_array,
         mc_kw_in_array=mc_kw_in_array, mc_full_eff_array=mc_full_eff_array,
@@ -523,6 +526,21 @@ def _kernel(veh: Vehicle) -> VehicleKernel:
     )
 
 
+def apply_overrides(params: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """`params` with parameter `overrides` (FASTSim names) applied, each checked and typed."""
+    for name, value in overrides.items():
+        if name not in INPUT_PARAMS:
+            raise HevRlError(
+                f"unknown vehicle parameter {name!r}{closest(name, list(INPUT_PARAMS))}; "
+                f"allowed: {', '.join(INPUT_PARAMS)}"
+            )
+        params[name] = _coerce(name, value)
+    if "fc_eff_type" in overrides and "fc_eff_map" not in overrides:
+        # A new engine type brings its own efficiency map unless one is given too.
+        params["fc_eff_map"] = None
+    return params
+
+
 def load_vehicle(db_id: int, overrides: Mapping[str, Any] | None = None) -> Vehicle:
     """FASTSim DB row `db_id` with parameter `overrides` (FASTSim names) applied."""
     try:
@@ -531,14 +549,5 @@ def load_vehicle(db_id: int, overrides: Mapping[str, Any] | None = None) -> Vehi
         raise HevRlError(f"vehicle.db_id={db_id!r} is not an integer") from None
     scenario_name, params = db_row_params(db_id)
     overrides = dict(overrides or {})
-    for name, value in overrides.items():
-        if name not in INPUT_PARAMS:
-            raise HevRlError(
-                f"unknown vehicle parameter {name!r}{closest(name, list(INPUT_PARAMS))}; "
-                f"allowed: {', '.join(INPUT_PARAMS)}"
-            )
-        params[name] = _coerce(name, value)
-    if any(name in overrides for name in ("fc_eff_type",)) and "fc_eff_map" not in overrides:
-        # A new engine type brings its own efficiency map unless one is given too.
-        params["fc_eff_map"] = None
-    return make_vehicle(scenario_name, params, db_id=db_id, overrides=overrides)
+    return make_vehicle(scenario_name, apply_overrides(params, overrides), db_id=db_id,
+                        overrides=overrides)

@@ -1,0 +1,306 @@
+"""Causal adaptive ECMS (A-ECMS): the best controller here that needs no learning.
+
+At each step it takes, of a fixed set of candidate actions, the one of least equivalent fuel,
+fuel power + s x battery power, with
+
+    s = s0 + k (SOC_ref - SOC) / window,   SOC_ref = target - share x kinetic energy (in SOC)
+
+(charge sustaining), or SOC_ref a line falling with the distance driven from the start SOC to
+min_soc + margin at the trip's end (a plug-in hybrid from full on a trip, `trip=True`). That is
+the equivalent-fuel reward's step-wise argmax (`PowerSplitEnv.greedy_actions`), so it is the best
+a one-step (gamma 0) learner of that reward can reach, and it needs no training. It runs in the
+environment the agent runs in (the preset's action map, engine deadband and shield with its
+look-ahead) and reads the trace no further ahead than the agent: the step's own demand, and
+the shield's look-ahead.
+
+Its settings are calibrated per vehicle on training data only, for its own best there:
+  charge sustaining  every k and kinetic share of the grids, each with s0 fitted on
+                     `aecms.fit_cycle` (WLTP-C3) from the charge-sustaining start by both rules
+                     (the SOC's mean held at the reference's, as the reward's `fit`; or the end
+                     SOC brought back to the start, as ECMS's bisection); of those, the one of
+                     least mean SOC-corrected fuel over WLTP-C3 and generated variants of it
+                     (crops, `calibration_cycles`) among those ending within
+                     `aecms.soc_tolerance` of the start on each;
+  trips              on `aecms.trip.fit_trip` (4 x WLTP-C3) from full: s0 = scale / fc_peak_eff
+                     over the scale grid and k over its grid, the one of least SOC-corrected
+                     fuel among those ending within `soc_tolerance` of min_soc + margin.
+No test cycle is read. ECMS (hev_rl/optimal/ecms.py) is another thing: its s is bisected on the
+very cycle it drives, so it knows that cycle's whole future.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from hev_rl.errors import HevRlError
+from hev_rl.sim.cycle import Cycle
+from hev_rl.sim.run import Result, result_from_traces
+from hev_rl.sim.vehicle import Vehicle
+
+FIT_RULES = ("mean", "final")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A-ECMS's settings for one vehicle, and how they did on the data they were chosen on."""
+
+    trip: bool
+    equivalence_factor: float   # s0
+    soc_feedback: float         # k
+    soc_ref_kinetic: float      # the share of the kinetic energy the target is lowered by (CS)
+    fit: str                    # how s0 was found: mean, final (CS) or scale (trips)
+    fit_cycle: str
+    fit_soc_corrected_fuel_kwh: float
+    fit_d_soc: float            # end SOC - target on the fit cycle
+    candidates: int
+    variants: int = 0           # CS: generated variants of the fit cycle calibrated on too
+    variants_fuel_ratio: float = 1.0  # CS: its mean SOC-corrected fuel there / each one's best
+    variants_worst_d_soc: float = 0.0  # CS: its largest |end SOC - start| there
+
+    def summary(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def aecms_settings() -> Mapping[str, Any]:
+    """conf/optimal.yaml's `aecms` section."""
+    from omegaconf import OmegaConf
+
+    from hev_rl.config import conf_dir
+
+    cfg = OmegaConf.to_container(OmegaConf.load(conf_dir() / "optimal.yaml"), resolve=True)
+    return cfg["aecms"]
+
+
+def preset_configs(trip: bool) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The env and reward of the experiment preset A-ECMS runs in: experiment=cs (charge
+    sustaining) or experiment=trip (from full on a trip)."""
+    from omegaconf import OmegaConf
+
+    from hev_rl.config import compose
+
+    cfg = compose("train", [f"experiment={'trip' if trip else 'cs'}"])
+    return (OmegaConf.to_container(cfg.env, resolve=True),
+            OmegaConf.to_container(cfg.reward, resolve=True))
+
+
+def candidate_actions(n: int) -> np.ndarray:
+    """u = -1 (engine off) and n - 1 engine powers evenly spaced up to fc_max_kw (the engine_kw
+    map: u x fc_max_kw), lowest first, so that ties go to engine off."""
+    if not (isinstance(n, int) and n >= 2):
+        raise HevRlError(f"aecms.candidates={n!r}: must be an integer >= 2")
+    return np.concatenate([[-1.0], np.linspace(1.0 / (n - 1), 1.0, n - 1)])
+
+
+def run_greedy(veh: Vehicle, cyc: Cycle, env_cfg: Mapping[str, Any],
+               reward_cfgs: Sequence[Mapping[str, Any]], s_offsets: Sequence[np.ndarray],
+               candidates: np.ndarray, init_soc: float | None = None,
+               shares: np.ndarray | None = None) -> np.ndarray:
+    """Runs of the equivalent-fuel argmax over `candidates` on `cyc`, all stepped together: for
+    each reward config (its s0, k, kinetic share), one run per offset of its s. Returns traces
+    (runs, T, N_SIGNALS), the runs in the order of the configs and their offsets; `shares`
+    (runs, T), if given, receives the engine share each step applied (after the shield)."""
+    from hev_rl.env import _Runs
+    from hev_rl.reward import make_reward, resolve_equivalence_factor
+
+    sizes = [len(offsets) for offsets in s_offsets]
+    runs = _Runs(veh, cyc, env_cfg, reward_cfgs[0], int(sum(sizes)), None)
+    margin = float(runs.cfg["cs_soc_margin"])
+    rewards = [make_reward(veh, resolve_equivalence_factor(veh, cyc, dict(r), runs.init_soc,
+                                                           margin), margin)
+               for r in reward_cfgs]
+    rng = np.random.default_rng(0)  # unused: the runs start on the cycle, at init_soc
+    for b in range(runs.n_runs):
+        runs.reset_run(b, rng, init_soc)
+    offsets = np.concatenate([np.asarray(o, dtype=np.float64) for o in s_offsets])
+    bounds = np.cumsum([0, *sizes])
+    s = np.empty(runs.n_runs)
+    for i in range(1, len(cyc)):
+        for reward, lo, hi in zip(rewards, bounds[:-1], bounds[1:], strict=True):
+            s[lo:hi] = runs.equivalence(reward)[lo:hi]
+        applied = runs.step(runs.greedy_actions(candidates, s + offsets))[2]
+        if shares is not None:
+            shares[:, i] = applied
+    return np.stack(runs.traces)
+
+
+def _with(reward_cfg: Mapping[str, Any], **values: Any) -> dict[str, Any]:
+    return {**dict(reward_cfg), **values}
+
+
+def _crossing(values: np.ndarray, goal: float, grid: np.ndarray) -> tuple[float, float]:
+    """The two neighbouring grid points between which `values` (rising along `grid`) crosses
+    `goal`; the end pair where it does not."""
+    above = np.flatnonzero(values >= goal)
+    k = int(above[0]) if above.size else len(grid) - 1
+    k = min(max(k, 1), len(grid) - 1)
+    return float(grid[k - 1]), float(grid[k])
+
+
+def calibration_cycles(settings: Mapping[str, Any]) -> list[Cycle]:
+    """The charge-sustaining calibration's cycles: the fit cycle and `aecms.variants.count`
+    variants of it from the cycle generator (hev_rl/sim/augment.py; crops, seeded), training
+    data all. The fit cycle alone cannot tell a controller that sustains the charge only on it
+    (k = 1: 99.96 % of DP on WLTP-C3, 91.2 % on UDDS ending 0.052 high, Prius) from one that
+    sustains it anywhere; a crop of its urban phases can."""
+    from hev_rl.sim.augment import make_cycle_sampler
+    from hev_rl.simulate import resolve_cycle
+
+    base = resolve_cycle(settings["fit_cycle"])
+    variants = dict(settings["variants"])
+    count, seed = int(variants.pop("count")), int(variants.pop("seed"))
+    sampler = make_cycle_sampler(base, {**variants, "enabled": True})
+    rng = np.random.default_rng(seed)
+    return [base] + [sampler(rng) for _ in range(count)]
+
+
+def calibrate_cs(veh: Vehicle, settings: Mapping[str, Any] | None = None) -> Calibration:
+    """A-ECMS's charge-sustaining settings for `veh`, chosen on training data only (module
+    docstring): for every (k, kinetic share) of the grids, s0 fitted on the fit cycle by each
+    rule (a coarse grid of s0 run at once, then a fine one between the grid points where the
+    rule's SOC crosses its goal); then every such setting run on the calibration cycles, and
+    the one kept that ends within `soc_tolerance` of the start on each of them at the least
+    mean SOC-corrected fuel (each cycle's relative to its best setting's)."""
+    from hev_rl.reward import kinetic_soc
+    from hev_rl.sim import physics as P
+    from hev_rl.sim.run import batch_metrics
+
+    settings = dict(settings or aecms_settings())
+    env_cfg, reward_cfg = preset_configs(trip=False)
+    cycles = calibration_cycles(settings)
+    cyc = cycles[0]
+    candidates = candidate_actions(int(settings["candidates"]))
+    combos = [(float(k), float(kin)) for k in settings["soc_feedback_grid"]
+              for kin in settings["soc_ref_kinetic_grid"]]
+    base_s0 = float(settings["s0_low"])
+    cfgs = [_with(reward_cfg, soc_feedback=k, soc_ref_kinetic=kin, equivalence_factor=base_s0,
+                  equivalence_factor_scale=1.0) for k, kin in combos]
+    coarse = np.linspace(float(settings["s0_low"]), float(settings["s0_high"]),
+                         int(settings["s0_coarse_points"]))
+    from hev_rl.env import _Runs
+
+    start = _Runs(veh, cyc, env_cfg, cfgs[0], 1, None)
+    init_soc, target = start.init_soc, float(start.reward.coeffs["soc_ref"])
+
+    def goals(kin: float) -> dict[str, tuple[Any, float]]:
+        reference = target - kinetic_soc(veh, cyc.speed_mps, kin)
+        return {"mean": (lambda t: t[:, :, P.SOC].mean(axis=1), float(reference.mean())),
+                "final": (lambda t: t[:, -1, P.SOC], init_soc)}
+
+    # 1. s0 per (k, kinetic share, fit rule), on the fit cycle
+    traces = run_greedy(veh, cyc, env_cfg, cfgs, [coarse - base_s0] * len(combos), candidates)
+    n = coarse.size
+    fine_grids = []
+    for c, (_, kin) in enumerate(combos):
+        part = traces[c * n:(c + 1) * n]
+        spans = [_crossing(measure(part), goal, coarse) for measure, goal in goals(kin).values()]
+        points = int(settings["s0_fine_points"])
+        fine_grids.append(np.concatenate([np.linspace(lo, hi, points) for lo, hi in spans]))
+    traces = run_greedy(veh, cyc, env_cfg, cfgs, [g - base_s0 for g in fine_grids], candidates)
+    fitted = []  # (k, kinetic, rule, s0)
+    offset = 0
+    for c, ((k, kin), grid) in enumerate(zip(combos, fine_grids, strict=True)):
+        part = traces[offset:offset + grid.size]
+        offset += grid.size
+        for rule, (measure, goal) in goals(kin).items():
+            fitted.append((c, k, kin, rule,
+                           float(grid[int(np.argmin(np.abs(measure(part) - goal)))])))
+    # 2. every fitted setting on every calibration cycle
+    fuel = np.empty((len(cycles), len(fitted)))
+    d_soc = np.empty_like(fuel)
+    for j, member in enumerate(cycles):
+        offsets = [np.array([s0 - base_s0 for cc, *_, s0 in fitted if cc == c])
+                   for c in range(len(combos))]
+        traces = run_greedy(veh, member, env_cfg, cfgs, offsets, candidates, init_soc)
+        metrics = batch_metrics(veh, member, traces)
+        order = [i for c in range(len(combos)) for i, f in enumerate(fitted) if f[0] == c]
+        fuel[j, order] = metrics["soc_corrected_fuel_kwh"]
+        d_soc[j, order] = metrics["final_soc"] - metrics["init_soc"]
+    relative = (fuel / fuel.min(axis=1, keepdims=True)).mean(axis=0)
+    worst_d_soc = np.abs(d_soc).max(axis=0)
+    tol = float(settings["soc_tolerance"])
+    keys = [(worst_d_soc[i] > tol, relative[i] if worst_d_soc[i] <= tol else worst_d_soc[i])
+            for i in range(len(fitted))]
+    i = min(range(len(fitted)), key=keys.__getitem__)
+    _, k, kin, rule, s0 = fitted[i]
+    return Calibration(False, round(s0, 4), k, kin, rule, cyc.name, float(fuel[0, i]),
+                       float(d_soc[0, i]), candidates.size, len(cycles) - 1,
+                       float(relative[i]), float(worst_d_soc[i]))
+
+
+def calibrate_trip(veh: Vehicle, settings: Mapping[str, Any] | None = None) -> Calibration:
+    """A-ECMS's trip settings for `veh` (from full, the SOC line in distance), chosen on the
+    fit trip (module docstring): every (scale, k) of the grids at once."""
+    from hev_rl.sim import physics as P
+    from hev_rl.sim.run import batch_metrics
+    from hev_rl.simulate import resolve_cycle
+
+    settings = dict(settings or aecms_settings())
+    trip_settings = settings["trip"]
+    env_cfg, reward_cfg = preset_configs(trip=True)
+    cyc = resolve_cycle(trip_settings["fit_trip"])
+    candidates = candidate_actions(int(settings["candidates"]))
+    end_soc = veh.min_soc + float(reward_cfg["trip_end_soc_margin"])
+    combos = [(float(scale), float(k)) for scale in trip_settings["scale_grid"]
+              for k in trip_settings["soc_feedback_grid"]]
+    cfgs = [_with(reward_cfg, equivalence_factor="auto", equivalence_factor_scale=scale,
+                  soc_feedback=k) for scale, k in combos]
+    traces = run_greedy(veh, cyc, env_cfg, cfgs, [np.zeros(1)] * len(combos), candidates)
+    fuel = batch_metrics(veh, cyc, traces)["soc_corrected_fuel_kwh"]
+    tol = float(settings["soc_tolerance"])
+    best = None
+    for c, (scale, k) in enumerate(combos):
+        d_soc = float(traces[c, -1, P.SOC] - end_soc)
+        key = (d_soc > tol, float(fuel[c]))  # a run that leaves charge unused is not kept
+        if best is None or key < best[0]:
+            best = (key, Calibration(True, round(scale / veh.fc_peak_eff, 4), k, 0.0,
+                                     f"scale {scale}", cyc.name, float(fuel[c]), d_soc,
+                                     candidates.size))
+    return best[1]
+
+
+@functools.lru_cache(maxsize=64)
+def _calibrated(vehicle_key: str, trip: bool, settings_key: str) -> Calibration:
+    from hev_rl.config import vehicle_from_config
+
+    veh = vehicle_from_config(json.loads(vehicle_key))
+    settings = json.loads(settings_key)
+    return calibrate_trip(veh, settings) if trip else calibrate_cs(veh, settings)
+
+
+def calibration(veh: Vehicle, trip: bool, settings: Mapping[str, Any] | None = None
+                ) -> Calibration:
+    """`calibrate_cs` or `calibrate_trip` for `veh`, computed once per process."""
+    described = veh.describe()
+    node = {**described["overrides"], "db_id": described["db_id"], "file": described["file"]}
+    return _calibrated(json.dumps(node, sort_keys=True, default=str), bool(trip),
+                       json.dumps(dict(settings or aecms_settings()), sort_keys=True))
+
+
+def aecms_reward(calib: Calibration, reward_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """The preset's reward with A-ECMS's calibrated coefficients: what it takes the argmax of."""
+    if calib.trip:
+        return _with(reward_cfg, equivalence_factor=calib.equivalence_factor,
+                     equivalence_factor_scale=1.0, soc_feedback=calib.soc_feedback)
+    return _with(reward_cfg, equivalence_factor=calib.equivalence_factor,
+                 equivalence_factor_scale=1.0, soc_feedback=calib.soc_feedback,
+                 soc_ref_kinetic=calib.soc_ref_kinetic)
+
+
+def run_aecms(veh: Vehicle, cyc: Cycle, trip: bool, init_soc: float | None = None,
+              settings: Mapping[str, Any] | None = None
+              ) -> tuple[Result, np.ndarray, Calibration]:
+    """A-ECMS on `cyc` (calibrated for `veh` on training data first, once per process): from
+    `init_soc`, else the preset's start (charge sustaining, or full for a trip). Returns the
+    run, the engine share it applied per step (after the shield) and the calibration."""
+    calib = calibration(veh, trip, settings)
+    env_cfg, reward_cfg = preset_configs(trip)
+    shares = np.zeros((1, len(cyc)))
+    traces = run_greedy(veh, cyc, env_cfg, [aecms_reward(calib, reward_cfg)], [np.zeros(1)],
+                        candidate_actions(calib.candidates), init_soc, shares)
+    return result_from_traces(veh, cyc, "aecms", traces), shares[0], calib

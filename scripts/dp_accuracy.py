@@ -1,0 +1,74 @@
+"""DP's stated accuracy on the charge-sustaining benchmark: its default grid against a finer one.
+
+    python scripts/dp_accuracy.py [--vehicles prius,volt,cmax,i3,sonata]
+                                  [--cycles wltp_c3,udds,hwfet,nedc,us06]
+                                  [--fine-soc-points 8000] [--fine-action-points 161] [--jobs 2]
+
+For each (vehicle, cycle), from the charge-sustaining start, the DP at the default grid
+(conf/optimal.yaml) and at the finer one: the SOC-corrected fuel of each (what every table
+scores, and what the DP minimises), their relative difference, the DP's estimate gap (its
+relaxed backward pass's cost against the simulated run's) and the end SOC. The largest
+difference over the cells is the DP's stated grid error (`STATED_ERROR` in
+hev_rl/optimal/dp.py): a strategy whose SOC-corrected fuel lies below the default DP's by more
+than that has found something the DP's grid misses. Output: scripts/results/dp_accuracy.txt.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+
+def _cell(args: tuple[str, str, int, int]) -> dict:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import time
+
+    from hev_rl.optimal import optimal
+
+    vehicle, cycle, soc_points, action_points = args
+    began = time.perf_counter()
+    default = optimal(vehicle, cycle, "dp", "cs")
+    middle = time.perf_counter()
+    fine = optimal(vehicle, cycle, "dp", "cs", soc_points=soc_points, action_points=action_points)
+    return {"vehicle": vehicle, "cycle": cycle,
+            "default_kwh": default.soc_corrected_fuel_kwh, "fine_kwh": fine.soc_corrected_fuel_kwh,
+            "fine_vs_default_pct": 100 * (fine.soc_corrected_fuel_kwh
+                                          / default.soc_corrected_fuel_kwh - 1),
+            "default_gap_pct": 100 * default.estimate_gap, "fine_gap_pct": 100 * fine.estimate_gap,
+            "default_d_soc": default.final_soc - default.init_soc,
+            "fine_d_soc": fine.final_soc - fine.init_soc,
+            "default_s": middle - began, "fine_s": time.perf_counter() - middle}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--vehicles", default="prius,volt,cmax,i3,sonata")
+    parser.add_argument("--cycles", default="wltp_c3,udds,hwfet,nedc,us06")
+    parser.add_argument("--fine-soc-points", type=int, default=8000)
+    parser.add_argument("--fine-action-points", type=int, default=161)
+    parser.add_argument("--jobs", type=int, default=2)
+    args = parser.parse_args()
+
+    from hev_rl.optimal.dp import STATED_ERROR
+    from hev_rl.optimal.problem import default_settings
+    from hev_rl.report import format_table
+
+    cells = [(v, c, args.fine_soc_points, args.fine_action_points)
+             for v in args.vehicles.split(",") for c in args.cycles.split(",")]
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        rows = list(pool.map(_cell, cells))
+    base = default_settings()
+    print(f"DP from the charge-sustaining start: default grid {base.soc_points} x "
+          f"{base.action_points} against {args.fine_soc_points} x {args.fine_action_points} "
+          "(SOC points x actions); SOC-corrected fuel, kWh")
+    print(format_table(rows, list(rows[0]), digits=4))
+    worst = max(abs(r["fine_vs_default_pct"]) for r in rows)
+    below = min(r["fine_vs_default_pct"] for r in rows)
+    print(f"largest |fine - default|: {worst:.3f} % (the finer grid at most {-below:.3f} % "
+          f"lower); stated error (hev_rl/optimal/dp.py STATED_ERROR): {100 * STATED_ERROR:.2f} %"
+          f" -> {'holds' if worst <= 100 * STATED_ERROR else 'DOES NOT HOLD'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,112 @@
+"""Causal adaptive ECMS (hev_rl/optimal/aecms.py): each step's argmin against a hand computation,
+its causality, and a calibration that reads training data only."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hev_rl.env import PowerSplitEnv
+from hev_rl.optimal.aecms import (
+    _with,
+    calibrate_cs,
+    calibration_cycles,
+    candidate_actions,
+    preset_configs,
+    run_greedy,
+)
+from hev_rl.sim import physics as P
+from hev_rl.sim.cycle import Cycle
+from hev_rl.simulate import resolve_cycle, resolve_vehicle
+
+S0, K, KINETIC = 2.4, 20.0, 0.2
+
+
+def _head(samples: int, name: str = "wltp_head") -> Cycle:
+    wltp = resolve_cycle("wltp_c3")
+    return Cycle(name, wltp.time_s[:samples], wltp.speed_mps[:samples], wltp.grade[:samples])
+
+
+def _cs_reward():
+    env_cfg, reward_cfg = preset_configs(trip=False)
+    return env_cfg, _with(reward_cfg, equivalence_factor=S0, soc_feedback=K,
+                          soc_ref_kinetic=KINETIC, equivalence_factor_scale=1.0)
+
+
+def test_each_step_is_the_argmin_of_fuel_plus_s_battery_by_hand():
+    """On WLTP-C3's first 120 s from the charge-sustaining start: at every step, every candidate
+    stepped on its own through a copy of the environment (its map and shield), scored as
+    (fc_kw_in + s ess_kw_out) dt with s = s0 + k (target - share x kinetic SOC - SOC) / window
+    written out here; A-ECMS's action is the least of them (ties to the first)."""
+    veh = resolve_vehicle("prius")
+    cyc = _head(121)
+    env_cfg, reward_cfg = _cs_reward()
+    candidates = candidate_actions(11)
+    shares = np.zeros((1, len(cyc)))
+    traces = run_greedy(veh, cyc, env_cfg, [reward_cfg], [np.zeros(1)], candidates, None,
+                        shares)[0]
+    env = PowerSplitEnv(veh, cyc, env_cfg, reward_cfg)
+    env.reset(seed=0)
+    target, window = veh.min_soc + 0.05, veh.max_soc - veh.min_soc
+    engine_on = 0
+    for i in range(1, len(cyc)):
+        start = env.get_state()
+        soc, speed = env.traces[-1][P.SOC], env.traces[-1][P.MPS_ACH]
+        kinetic_soc = KINETIC * 0.5 * veh.veh_kg * speed**2 / 3.6e6 / veh.ess_max_kwh
+        s = S0 + K * (target - kinetic_soc - soc) / window
+        costs, applied = [], []
+        for u in candidates:
+            env.set_state(start)
+            env.step(np.array([u]))
+            row = env.traces[-1]
+            dt = cyc.time_s[i] - cyc.time_s[i - 1]
+            miss = max(cyc.speed_mps[i] - row[P.MPS_ACH], 0.0)
+            costs.append((row[P.FC_KW_IN] + s * row[P.ESS_KW_OUT]) * dt + 1e5 * miss)
+            applied.append(row.copy())
+        best = int(np.argmin(costs))
+        np.testing.assert_array_equal(traces[i], applied[best], err_msg=f"step {i}")
+        engine_on += traces[i, P.FC_KW_OUT] > 0
+        env.set_state(start)
+        env.step(np.array([candidates[best]]))
+    assert engine_on > 5  # the test meets both sides of the engine's switch
+
+
+def test_it_never_reads_the_trace_beyond_the_shields_look_ahead():
+    """Two cycles equal for their first 300 samples and apart after: the same actions until the
+    shield's look-ahead (6 s) first sees the difference."""
+    veh = resolve_vehicle("prius")
+    env_cfg, reward_cfg = _cs_reward()
+    same = _head(500, "a")
+    speed = same.speed_mps.copy()
+    speed[300:] *= 0.5
+    other = Cycle("b", same.time_s, speed, same.grade)
+    runs = []
+    for cyc in (same, other):
+        shares = np.zeros((1, len(cyc)))
+        run_greedy(veh, cyc, env_cfg, [reward_cfg], [np.zeros(1)], candidate_actions(41), None,
+                   shares)
+        runs.append(shares[0])
+    ahead = int(env_cfg["shield_ahead_s"])
+    np.testing.assert_array_equal(runs[0][:300 - ahead - 1], runs[1][:300 - ahead - 1])
+    assert not np.array_equal(runs[0][300:], runs[1][300:])
+
+
+def test_the_calibration_reads_the_training_cycle_and_crops_of_it_only(quick_aecms):
+    """The calibration's cycles are WLTP-C3 and windows of it; the setting kept ends within the
+    tolerance on each, and its s0 is the one its fit rule gives on WLTP-C3."""
+    wltp = resolve_cycle("wltp_c3")
+    cycles = calibration_cycles(quick_aecms)
+    assert cycles[0] is not None and np.array_equal(cycles[0].speed_mps, wltp.speed_mps)
+    for crop in cycles[1:]:
+        starts = [k for k in range(len(wltp) - len(crop) + 1)
+                  if np.array_equal(wltp.speed_mps[k:k + len(crop)], crop.speed_mps)]
+        assert starts, crop.name  # a window of the training cycle, nothing else
+    veh = resolve_vehicle("prius")
+    calib = calibrate_cs(veh, quick_aecms)
+    assert calib.variants_worst_d_soc <= quick_aecms["soc_tolerance"]
+    assert abs(calib.fit_d_soc) <= quick_aecms["soc_tolerance"]
+    env_cfg, reward_cfg = preset_configs(trip=False)
+    cfg = _with(reward_cfg, equivalence_factor=calib.equivalence_factor,
+                soc_feedback=calib.soc_feedback, soc_ref_kinetic=calib.soc_ref_kinetic)
+    traces = run_greedy(veh, wltp, env_cfg, [cfg], [np.zeros(1)], candidate_actions(41))[0]
+    assert traces[-1, P.SOC] - traces[0, P.SOC] == pytest.approx(calib.fit_d_soc, abs=1e-12)
