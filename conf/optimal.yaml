@@ -35,6 +35,12 @@ grid:
 
 # Charge sustaining: |final SOC - initial SOC| <= cs_soc_tol (DP terminal cost, ECMS bisection).
 cs_soc_tol: 0.001
+# Where no run can end within cs_soc_tol (the DP's own cannot), the DP's band widens to this, the
+# benchmarks' |end SOC - start| check, and within it the end SOC is priced as the SOC
+# correction prices it: the optimum of the SOC-corrected fuel there (the i3 REx on US06, whose
+# range extender cannot sustain it: DP ended -0.0147, held by a steep penalty, and A-ECMS,
+# ending -0.02, scored 0.28 % below it).
+cs_fallback_tol: 0.02
 
 penalty:
   # Cost of falling behind the trace, per m/s of speed miss: far above any step's energy, so the

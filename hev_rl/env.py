@@ -39,6 +39,9 @@ from hev_rl.sim.vehicle import Vehicle
 
 ENV_ID = "hev_rl/PowerSplit-v0"
 ACTION_MAPS = ("linear", "deadband", "engine_kw")
+# env.policy: "direct", the agent's u is the split (through env.action_map); "aecms_residual",
+# the agent's u corrects adaptive ECMS's equivalence factor and the split is A-ECMS's argmin.
+POLICIES = ("direct", "aecms_residual")
 SOC_OBSERVATIONS = ("window", "band", "trip")
 
 # Bounds of the paper's four features (SOC, cycle speed, cycle acceleration, achieved speed),
@@ -247,6 +250,23 @@ class _Runs:
             if not float(self.cfg[key]) > 0:
                 raise HevRlError(f"env.{key}={self.cfg[key]}: must be > 0")
         self.mode = shield_mode(self.cfg["shield"])
+        self.policy = self.cfg["policy"]
+        if self.policy not in POLICIES:
+            raise HevRlError(f"env.policy={self.policy!r}: allowed {', '.join(POLICIES)}")
+        self.residual_s_range = 0.0
+        if self.policy == "aecms_residual":
+            from hev_rl.optimal.aecms import aecms_settings, candidate_actions
+
+            if self.reward.kind != "equivalent_fuel" or self.cfg["action_map"] != "engine_kw":
+                raise HevRlError("env.policy=aecms_residual corrects the equivalent-fuel "
+                                 "reward's s and takes its argmin over engine powers: it needs "
+                                 "reward=equivalent_fuel and env.action_map=engine_kw")
+            span = self.cfg["residual_s_range"]
+            if isinstance(span, bool) or not isinstance(span, (int, float)) or not span > 0:
+                raise HevRlError(f"env.residual_s_range={span!r}: must be a number > 0 (the "
+                                 "largest correction of s, kW fuel per kW battery)")
+            self.residual_s_range = float(span)
+            self.residual_candidates = candidate_actions(int(aecms_settings()["candidates"]))
         ahead_s = self.cfg["shield_ahead_s"]
         if isinstance(ahead_s, bool) or not isinstance(ahead_s, (int, float)) or ahead_s < 0:
             raise HevRlError(f"env.shield_ahead_s={ahead_s!r}: must be a number of seconds >= 0")
@@ -544,11 +564,22 @@ class _Runs:
                              GREEDY_MISS_PRICE)
         return candidates[best]
 
+    def split_actions(self, u: np.ndarray) -> np.ndarray:
+        """The split action (through env.action_map) that the agent's u stands for: u itself
+        (env.policy direct), or (aecms_residual) A-ECMS's argmin with its s corrected by
+        u x env.residual_s_range."""
+        if self.policy == "direct":
+            return u
+        correction = np.reshape(np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0), self.n_runs)
+        return self.greedy_actions(self.residual_candidates,
+                                   self.equivalence() + self.residual_s_range * correction)
+
     def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Advance every run one step; returns rewards, truncation flags, engine shares."""
+        """Advance every run one step with the agent's actions u (`split_actions`); returns
+        rewards, truncation flags, engine shares."""
         n = self.n_runs
         runs = np.arange(n)
-        share = self.shares(u)
+        share = self.shares(self.split_actions(u))
         prev, rows, mps, dt = self._advance(share, runs)
         soc_ref, covered, step_kw = self._reward_inputs(runs)
         truncated = np.zeros(n, dtype=bool)

@@ -62,7 +62,7 @@ from hev_rl.sim.vehicle import Vehicle
 
 REWARD_TYPES = ("paper", "equivalent_fuel")
 # reward.equivalence_factor: a number, or one of these (resolved per vehicle, see above).
-EQUIVALENCE_RULES = ("auto", "fit")
+EQUIVALENCE_RULES = ("auto", "fit", "aecms")
 # The keys each type reads (and `type`); any other key is an error.
 REWARD_KEYS = {
     "paper": ("a1", "a2", "a3", "soc_ref", "beta", "speed_tol_mps", "a2_per_mps"),
@@ -70,6 +70,9 @@ REWARD_KEYS = {
                         "speed_tol_mps", "a2_per_mps", "trip_end_soc_margin",
                         "equivalence_factor_scale", "soc_ref_kinetic"),
 }
+# reward.electric_baseline_price: the step's own s (a function of the state: gamma 0 only), or s0
+# (a function of the cycle alone: any gamma).
+BASELINE_PRICES = ("step", "s0")
 # soc_ref values resolved per vehicle (a number is taken as it is).
 SOC_REFS = ("cs", "trip")
 
@@ -159,6 +162,9 @@ class Reward:
     # electric_baseline: the vehicle whose electric drive prices each step's baseline (the
     # caller passes the steps' cycle power); None = off.
     baseline_veh: Vehicle | None = None
+    # electric_baseline_price "s0": the baseline priced at s0 alone, not the step's s (then it
+    # is a function of the cycle alone, which no action changes)
+    baseline_at_s0: bool = False
 
     def __call__(self, prev: np.ndarray, rows: np.ndarray, cycle_mps: np.ndarray,
                  dt_s: np.ndarray, soc_ref: np.ndarray | None = None,
@@ -182,7 +188,10 @@ class Reward:
         if self.baseline_veh is not None:
             if demand_kw is None:
                 raise HevRlError("reward.electric_baseline needs each step's cycle power")
-            equivalent_kw = equivalent_kw - s * electric_battery_kw(self.baseline_veh, demand_kw)
+            price = (self.coeffs["equivalence_factor"] * self.coeffs["equivalence_factor_scale"]
+                     if self.baseline_at_s0 else s)
+            equivalent_kw = equivalent_kw - price * electric_battery_kw(self.baseline_veh,
+                                                                        demand_kw)
         return -c["a1"] * equivalent_kw * dt_s - penalty
 
     def equivalence(self, soc: np.ndarray, soc_ref: np.ndarray | None = None,
@@ -236,9 +245,9 @@ def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: floa
                              "number (SOC)")
         elif key == "equivalence_factor" and value == "auto":
             value = 1.0 / veh.fc_peak_eff
-        elif key == "equivalence_factor" and value == "fit":
-            raise HevRlError("reward.equivalence_factor=fit needs a cycle to fit on: resolve it "
-                             "with hev_rl.reward.resolve_equivalence_factor first")
+        elif key == "equivalence_factor" and value in ("fit", "aecms"):
+            raise HevRlError(f"reward.equivalence_factor={value} needs a cycle to fit on: "
+                             "resolve it with hev_rl.reward.resolve_equivalence_factor first")
         elif key == "equivalence_factor" and isinstance(value, str):
             raise HevRlError(f"reward.equivalence_factor={value!r}: allowed a number >= 0 or "
                              f"{', '.join(EQUIVALENCE_RULES)}")
@@ -267,8 +276,14 @@ def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: floa
         else False
     if not isinstance(baseline, bool):
         raise HevRlError(f"reward.electric_baseline={baseline!r}: allowed true, false")
+    price = reward_cfg.get("electric_baseline_price", "step") if kind == "equivalent_fuel" \
+        else "step"
+    if price not in BASELINE_PRICES:
+        raise HevRlError(f"reward.electric_baseline_price={price!r}: allowed "
+                         f"{', '.join(BASELINE_PRICES)}")
     return Reward(kind, coeffs, max(veh.max_soc - veh.min_soc, 1e-9), trip, end_soc,
-                  float(kinetic_soc(veh, 1.0, kinetic)), range_aware, veh if baseline else None)
+                  float(kinetic_soc(veh, 1.0, kinetic)), range_aware, veh if baseline else None,
+                  price == "s0")
 
 
 def fit_equivalence_factor(veh: Vehicle, cyc: Cycle, init_soc: float, soc_ref: float,
@@ -296,14 +311,29 @@ def fit_equivalence_factor(veh: Vehicle, cyc: Cycle, init_soc: float, soc_ref: f
 def resolve_equivalence_factor(veh: Vehicle, cyc: Cycle, reward_cfg: Mapping[str, Any],
                                init_soc: float, cs_soc_margin: float) -> dict[str, Any]:
     """`reward_cfg` with equivalence_factor "fit" replaced by its value on `cyc` from `init_soc`
-    (rounded to 1e-4; other configs are returned as they are)."""
+    (rounded to 1e-4), or "aecms" by causal adaptive ECMS's calibration for the vehicle (its
+    s0, k and kinetic share, chosen on WLTP-C3 and crops of it: hev_rl/optimal/aecms.py), so
+    that the reward is the cost A-ECMS takes the argmin of; other configs are returned as they
+    are."""
     cfg = dict(reward_cfg)
-    if reward_type(cfg) != "equivalent_fuel" or cfg.get("equivalence_factor") != "fit":
+    if reward_type(cfg) != "equivalent_fuel" or cfg.get("equivalence_factor") not in ("fit",
+                                                                                       "aecms"):
         return cfg
     soc_ref = cfg["soc_ref"]
     if soc_ref == "trip":
-        raise HevRlError("reward.equivalence_factor=fit holds the SOC at a fixed soc_ref (cs or a "
-                         "number); with soc_ref=trip give auto or a number")
+        raise HevRlError(f"reward.equivalence_factor={cfg['equivalence_factor']} holds the SOC "
+                         "at a fixed soc_ref (cs or a number); with soc_ref=trip give auto or a "
+                         "number")
+    if cfg["equivalence_factor"] == "aecms":
+        from hev_rl.optimal.aecms import calibration
+
+        if soc_ref != "cs":
+            raise HevRlError("reward.equivalence_factor=aecms is A-ECMS's charge-sustaining "
+                             "calibration: it needs reward.soc_ref=cs")
+        calib = calibration(veh, trip=False)
+        cfg.update(equivalence_factor=calib.equivalence_factor, equivalence_factor_scale=1.0,
+                   soc_feedback=calib.soc_feedback, soc_ref_kinetic=calib.soc_ref_kinetic)
+        return cfg
     soc_ref = cs_start_soc(veh, float(cs_soc_margin)) if soc_ref == "cs" else _number(
         "soc_ref", soc_ref)
     feedback = _number("soc_feedback", cfg["soc_feedback"])

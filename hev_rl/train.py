@@ -30,6 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 from hev_rl import runs
 from hev_rl.agent.ddpg import DDPG, TIE_BREAK_NEEDS_CAP
 from hev_rl.agent.noise import GaussianNoise, OrnsteinUhlenbeckNoise
+from hev_rl.agent.nstep import NStepReturns
 from hev_rl.agent.replay import PrioritizedReplayBuffer, ReplayBuffer
 from hev_rl.checkpoint import load_checkpoint, save_checkpoint, to_numpy
 from hev_rl.config import load_run_config, run_vehicle_label, to_yaml, vehicle_from_config
@@ -71,11 +72,12 @@ class LoopState:
 
 def make_buffer(agent_cfg: Any, obs_dim: int, seed: np.random.SeedSequence) -> ReplayBuffer:
     replay = agent_cfg.replay
+    gamma = float(agent_cfg.gamma)
     if replay.type == "uniform":
-        return ReplayBuffer(int(agent_cfg.buffer_size), obs_dim, ACT_DIM, seed)
+        return ReplayBuffer(int(agent_cfg.buffer_size), obs_dim, ACT_DIM, seed, gamma)
     if replay.type == "prioritized":
         return PrioritizedReplayBuffer(int(agent_cfg.buffer_size), obs_dim, ACT_DIM, seed,
-                                       replay.alpha, replay.beta0, replay.eps)
+                                       replay.alpha, replay.beta0, replay.eps, gamma)
     raise HevRlError(f"agent.replay.type={replay.type!r}: allowed prioritized, uniform")
 
 
@@ -119,7 +121,7 @@ def check_train_config(cfg: DictConfig) -> None:
     if a.grad_clip is not None:
         positive("agent.grad_clip", a.grad_clip)
     for key in ("batch_size", "buffer_size", "updates_per_step", "mc_samples",
-                "actor_smoothing_samples"):
+                "actor_smoothing_samples", "n_step"):
         positive(f"agent.{key}", a[key], integer=True)
     for key in ("actor_lr", "critic_lr", "reward_scale"):
         positive(f"agent.{key}", a[key])
@@ -143,8 +145,10 @@ def check_train_config(cfg: DictConfig) -> None:
     tie = a.get("tie_break_weight", 0.0)
     if isinstance(tie, bool) or not isinstance(tie, (int, float)) or tie < 0:
         raise HevRlError(f"agent.tie_break_weight={tie!r}: must be a number >= 0 (0 = off)")
-    if cfg.reward.get("electric_baseline", False) and a.gamma != 0:
-        raise HevRlError(f"reward.electric_baseline=true needs agent.gamma=0 (not {a.gamma}): "
+    if (cfg.reward.get("electric_baseline", False) and a.gamma != 0
+            and cfg.reward.get("electric_baseline_price", "step") == "step"):
+        raise HevRlError(f"reward.electric_baseline=true needs agent.gamma=0 (not {a.gamma}), "
+                         "or reward.electric_baseline_price=s0: "
                          "with gamma > 0 a state-only reward term moves the optimum")
     if not 0 < a.tau <= 1:
         raise HevRlError(f"agent.tau={a.tau}: must be in (0, 1]")
@@ -230,11 +234,14 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     reward_cfg = OmegaConf.to_container(cfg.reward, resolve=True)
     sampler = make_cycle_sampler(cyc, OmegaConf.to_container(cfg.train.cycle_augment))
     env = PowerSplitEnv(veh, cyc, env_cfg, reward_cfg, sampler)
-    if reward_cfg.get("equivalence_factor") == "fit":
-        # The environment fitted it on the training cycle from the run's start; saved as a
-        # number, so that every later evaluation of the run (on any cycle) prices charge alike.
-        reward_cfg["equivalence_factor"] = env.runs.reward.coeffs["equivalence_factor"]
-        cfg.reward.equivalence_factor = reward_cfg["equivalence_factor"]
+    if reward_cfg.get("equivalence_factor") in ("fit", "aecms"):
+        # The environment fitted it on the training cycle from the run's start (fit), or took
+        # A-ECMS's calibration (aecms: s0, k and the kinetic share); saved as numbers, so that
+        # every later evaluation of the run (on any cycle) prices charge alike.
+        for key in ("equivalence_factor", "equivalence_factor_scale", "soc_feedback",
+                    "soc_ref_kinetic"):
+            reward_cfg[key] = env.runs.reward.coeffs[key]
+            cfg.reward[key] = reward_cfg[key]
     if resuming:
         run_dir = Path(cfg.run_dir)
     else:
@@ -254,6 +261,8 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     noise_rng = np.random.default_rng(noise_seed)
     noise = make_noise(cfg.agent, noise_rng)
     epsilon = float(cfg.agent.noise.epsilon)
+    n_step = int(cfg.agent.n_step)
+    returns = NStepReturns(n_step, float(cfg.agent.gamma))
     start_rng = np.random.default_rng(start_seed)
     first_reset_seed = int(env_seed.generate_state(1)[0])
 
@@ -266,7 +275,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     loop = LoopState()
     if resuming:
         loop = _restore(run_dir / "checkpoints" / "last.pt", veh, agent, buffer, noise, noise_rng,
-                        start_rng, env)
+                        start_rng, env, returns)
     rule = _rule_baseline(veh, cyc, env)
     steps_per_episode = len(cyc) - 1
     planned_steps = int(cfg.train.episodes) * steps_per_episode
@@ -289,7 +298,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
             "agent": agent.state_dict(), "buffer": buffer.state_dict(),
             "noise": noise.state_dict(), "noise_rng": noise_rng.bit_generator.state,
             "torch_rng": torch.get_rng_state(), "env": env.get_state(),
-            "start_rng": start_rng.bit_generator.state,
+            "start_rng": start_rng.bit_generator.state, "n_step": returns.state_dict(),
             "loop": {"episode": loop.episode, "step": loop.step, "total_steps": loop.total_steps,
                      "episode_return": loop.episode_return, "wall_s": wall_s(),
                      "rows": loop.rows, "needs_reset": loop.needs_reset},
@@ -310,7 +319,11 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
                                    warm_up=loop.total_steps < learning_starts)
             next_obs, reward, terminated, truncated, _ = env.step(u)
             board.action(u)
-            buffer.add(obs, u, reward, next_obs, terminated)
+            if n_step == 1:
+                buffer.add(obs, u, reward, next_obs, terminated)
+            else:  # the steps whose n-step return is complete (hev_rl/agent/nstep.py)
+                for transition in returns.push(obs, u, reward, next_obs, terminated, truncated):
+                    buffer.add(*transition)
             obs = next_obs
             loop.step += 1
             loop.total_steps += 1
@@ -468,7 +481,7 @@ def _progress(cfg: DictConfig, total: int, done: int, vehicle: str):
 
 
 def _restore(path: Path, veh, agent: DDPG, buffer: ReplayBuffer, noise, noise_rng, start_rng,
-             env) -> LoopState:
+             env, returns: NStepReturns) -> LoopState:
     state = load_checkpoint(path, veh.describe())
     agent.load_state_dict(state["agent"])
     buffer.load_state_dict(to_numpy(state["buffer"]))
@@ -476,6 +489,8 @@ def _restore(path: Path, veh, agent: DDPG, buffer: ReplayBuffer, noise, noise_rn
     noise_rng.bit_generator.state = state["noise_rng"]
     if "start_rng" in state:  # checkpoints written before train.init_soc_spread existed
         start_rng.bit_generator.state = state["start_rng"]
+    if "n_step" in state:  # before agent.n_step, every transition went to the buffer at once
+        returns.load_state_dict(to_numpy(state["n_step"]))
     torch.set_rng_state(state["torch_rng"])
     env_state = to_numpy(state["env"])
     env.reset(seed=0)  # create the env's generator, then overwrite everything

@@ -6,15 +6,22 @@
 
 Each (vehicle, seed) is trained with `experiment=cs` on WLTP-C3 (plus any Hydra overrides), in
 its own process (`--jobs` at a time, one torch thread each); its final actor is evaluated
-deterministically, through the shield, from the charge-sustaining start on every cycle. DP and
-ECMS run once per (vehicle, cycle) from the same start; the rule-based strategy too. Every
+deterministically, through the shield, from the charge-sustaining start on every cycle. DP (the
+optimum of the SOC-corrected fuel), ECMS (its s bisected on the very cycle it drives) and A-ECMS
+(causal adaptive ECMS calibrated on WLTP-C3 and crops of it: the best control that needs no
+learning) run once per (vehicle, cycle) from the same start; the rule-based strategy too. Every
 figure is FASTSim's: SOC-corrected fuel (kWh), maximum speed miss, end SOC.
 
 A cell passes when RL's SOC-corrected fuel is at most 1.03 x DP's on WLTP-C3 and 1.05 x DP's on
 the others, at most the rule's, its maximum speed miss within the rule's + 0.1 m/s and
-|end SOC - start SOC| <= 0.02. Prints one line per cell, medians over seeds, training wall time,
-environment steps/s and learner updates/s; writes bench_cs.csv (cells) and bench_cs_train.csv
-(trainings) under --out; its last line is the CSV's path.
+|end SOC - start SOC| <= 0.02. Against A-ECMS (issue 25): per cycle, the median over the runs of
+RL's SOC-corrected fuel against A-ECMS's; the mean share of DP over the cells, RL's and
+A-ECMS's, with a 95 % paired bootstrap interval of the difference; each one's worst cell. And
+DP's own check: no strategy's SOC-corrected fuel below DP's by more than its stated grid error
+(hev_rl/optimal/dp.py STATED_ERROR). Prints one line per cell, medians over seeds, training wall
+time, environment steps/s and learner updates/s; writes bench_cs.csv (cells), bench_cs_refs.csv
+(rule, DP, ECMS, A-ECMS) and bench_cs_train.csv (trainings) under --out; its last line is the
+CSV's path.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 from _bench import evaluate_final, train_timed, trained_earlier
 
@@ -43,18 +51,21 @@ def _earlier(vehicle: str, seed: int, out: Path, overrides: list[str]) -> dict:
     return trained_earlier(vehicle, seed, out)
 
 
-def _references(vehicle: str, cycle: str, init_soc: float) -> list[dict]:
+def _references(vehicle: str, cycles: list[str], init_soc: float) -> list[dict]:
+    """Rule, DP, ECMS and A-ECMS on the cycles of one vehicle, in one process (A-ECMS is
+    calibrated once per vehicle and process)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from hev_rl.optimal import optimal
     from hev_rl.simulate import simulate
 
     rows = []
-    results = {"rule": simulate(vehicle, cycle, "rule", init_soc=init_soc)}
-    for method in ("dp", "ecms"):
-        results[method] = optimal(vehicle, cycle, method=method, init_soc=init_soc)
-    for strategy, res in results.items():
-        rows.append({"vehicle": vehicle, "cycle": cycle, "strategy": strategy,
-                     **_metrics(res)})
+    for cycle in cycles:
+        results = {"rule": simulate(vehicle, cycle, "rule", init_soc=init_soc)}
+        for method in ("dp", "ecms", "aecms"):
+            results[method] = optimal(vehicle, cycle, method=method, init_soc=init_soc)
+        for strategy, res in results.items():
+            rows.append({"vehicle": vehicle, "cycle": cycle, "strategy": strategy,
+                         **_metrics(res)})
     return rows
 
 
@@ -79,6 +90,7 @@ def judge(cells: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
     out["rl_fuel_kwh"] = out[fuel]
     out["share_of_dp_pct"] = 100 * out[f"dp_{fuel}"] / out[fuel]
     out["ecms_share_of_dp_pct"] = 100 * out[f"dp_{fuel}"] / out[f"ecms_{fuel}"]
+    out["aecms_share_of_dp_pct"] = 100 * out[f"dp_{fuel}"] / out[f"aecms_{fuel}"]
     limit = out.cycle.map(FUEL_LIMIT).fillna(OTHER_LIMIT)
     out["ok_vs_dp"] = out[fuel] <= limit * out[f"dp_{fuel}"]
     out["ok_vs_rule"] = out[fuel] <= out[f"rule_{fuel}"]
@@ -86,6 +98,55 @@ def judge(cells: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
     out["ok_soc"] = (out.final_soc - out.init_soc).abs() <= SOC_TOLERANCE
     out["passed"] = out[["ok_vs_dp", "ok_vs_rule", "ok_miss", "ok_soc"]].all(axis=1)
     return out
+
+
+def paired_bootstrap(diff: np.ndarray, reps: int = 10_000, seed: int = 0) -> tuple[float, float]:
+    """95 % interval of the mean of paired differences, resampling the cells (seeded)."""
+    rng = np.random.default_rng(seed)
+    means = diff[rng.integers(0, diff.size, (reps, diff.size))].mean(axis=1)
+    return float(np.quantile(means, 0.025)), float(np.quantile(means, 0.975))
+
+
+def against_aecms(result: pd.DataFrame) -> str:
+    """Issue 25's comparison of RL with causal adaptive ECMS, cell by cell."""
+    lines = ["RL against A-ECMS (causal adaptive ECMS; SOC-corrected fuel, share of DP %):"]
+    fuel = "soc_corrected_fuel_kwh"
+    for cycle, group in result.groupby("cycle", sort=False):
+        rl, aecms = group[fuel].median(), group[f"aecms_{fuel}"].median()
+        lines.append(f"  {cycle:8s} median fuel RL {rl:.4f} kWh, A-ECMS {aecms:.4f} "
+                     f"({'RL at most A-ECMS' if rl <= aecms else 'RL above'}); median share RL "
+                     f"{group.share_of_dp_pct.median():.2f}, A-ECMS "
+                     f"{group.aecms_share_of_dp_pct.median():.2f}, ECMS "
+                     f"{group.ecms_share_of_dp_pct.median():.2f}")
+    diff = (result.share_of_dp_pct - result.aecms_share_of_dp_pct).to_numpy()
+    low, high = paired_bootstrap(diff)
+    lines.append(f"  mean share over {len(result)} cells: RL {result.share_of_dp_pct.mean():.2f}, "
+                 f"A-ECMS {result.aecms_share_of_dp_pct.mean():.2f}, ECMS "
+                 f"{result.ecms_share_of_dp_pct.mean():.2f}; RL - A-ECMS {diff.mean():+.3f} "
+                 f"points, 95 % paired bootstrap interval [{low:+.3f}, {high:+.3f}]")
+    lines.append(f"  worst cell: RL {result.share_of_dp_pct.min():.2f}, A-ECMS "
+                 f"{result.aecms_share_of_dp_pct.min():.2f}; RL above A-ECMS in "
+                 f"{int((diff > 0).sum())} of {len(result)} cells")
+    return "\n".join(lines)
+
+
+def dp_check(result: pd.DataFrame, refs: pd.DataFrame) -> str:
+    """No strategy's SOC-corrected fuel below DP's by more than DP's stated grid error."""
+    from hev_rl.optimal.dp import STATED_ERROR
+
+    fuel = "soc_corrected_fuel_kwh"
+    rows = [(f"rl s{r.seed}", r.vehicle, r.cycle, r[fuel], r[f"dp_{fuel}"])
+            for _, r in result.iterrows()]
+    dp = refs[refs.strategy == "dp"].set_index(["vehicle", "cycle"])[fuel]
+    rows += [(r.strategy, r.vehicle, r.cycle, r[fuel], dp[(r.vehicle, r.cycle)])
+             for _, r in refs[refs.strategy != "dp"].iterrows()]
+    below = [(name, v, c, 100 * (f / d - 1)) for name, v, c, f, d in rows
+             if f < d * (1 - STATED_ERROR)]
+    best = min(100 * (f / d - 1) for *_, f, d in rows)
+    text = (f"DP's check: no strategy below DP by more than its stated grid error "
+            f"({100 * STATED_ERROR:.2f} %): {'holds' if not below else 'FAILS'}; the closest "
+            f"any strategy comes, {best:+.3f} % of DP's fuel")
+    return text + "".join(f"\n  {n} {v} {c}: {d:+.3f} %" for n, v, c, d in below)
 
 
 def main() -> None:
@@ -123,8 +184,9 @@ def main() -> None:
         for v in vehicles:
             cfg = compose("train", ["experiment=cs", f"vehicle={v}"])
             start = PowerSplitEnv(v, "wltp_c3", dict(cfg.env), dict(cfg.reward)).runs.init_soc
-            references += [pool.submit(_references, v, c, start) for c in cycles
-                           if (v, c) not in have]
+            missing = [c for c in cycles if (v, c) not in have]
+            if missing:
+                references.append(pool.submit(_references, v, missing, start))
         train_rows = [f.result() for f in trainings]
         evaluations = [pool.submit(_evaluate, row, cycles) for row in train_rows]
         refs = pd.concat([done, pd.DataFrame([r for f in references for r in f.result()])],
@@ -153,6 +215,8 @@ def main() -> None:
                   f"{row.share_of_dp_pct:.1f} %, miss {row.max_speed_miss_mps:.2f} m/s, "
                   f"dSOC {row.final_soc - row.init_soc:+.3f})")
         print(f"\ncells passed: {int(result.passed.sum())} / {len(result)}")
+        print("\n" + against_aecms(result))
+        print("\n" + dp_check(result, refs))
         print("\ntraining (one process per run, one torch thread):")
         print(trains[["vehicle", "seed", "wall_s", "cpu_s", "env_steps_per_s", "updates_per_s"]]
               .round(1).to_string(index=False))
@@ -162,6 +226,7 @@ def main() -> None:
               f"{trains.updates_per_s.median():.0f} updates/s; benchmark wall "
               f"{time.perf_counter() - began:.0f} s with {args.jobs} jobs")
     result.to_csv(out / "bench_cs.csv", index=False)
+    refs.to_csv(out / "bench_cs_refs.csv", index=False)
     trains.to_csv(out / "bench_cs_train.csv", index=False)
     print(out / "bench_cs.csv")
 

@@ -1,18 +1,21 @@
-"""Trip benchmark (issue 15): `experiment=trip` trainings against DP, ECMS and the rule on long trips.
+"""Trip benchmark (issue 15): `experiment=trip` trainings against DP, A-ECMS, ECMS and the rule on long trips.
 
     python scripts/bench_trips.py [--vehicles prius,volt,cmax,i3,sonata] [--seeds 0,1,2]
-                                  [--trips wltp_c3*4,udds+hwfet+us06+hwfet+udds+nedc]
+                                  [--trips wltp_c3*4,udds+hwfet+us06+hwfet+udds+nedc,
+                                           udds*6,hwfet*5]
                                   [--out outputs/bench/trips] [--results scripts/results/bench_trips]
                                   [--evaluate-only | --keep-trained] [override ...]
 
 Each (vehicle, seed), seed-major, is trained with `experiment=trip` (plus any Hydra overrides) in
 a process of its own, one at a time with one torch thread (the machine's other core is someone
 else's); its final actor is evaluated deterministically, through the shield, from full on every
-trip: 4 x WLTP-C3 (93.1 km, the trip evaluated in training) and a mixed trip of 80.9 km none of
-whose cycles the training drove. DP, ECMS (its equivalence factor by bisection for the trip) and
-the rule run once per (vehicle, trip) from the same start, kept in --out/refs.csv (delete it
-after changing the DP or the rule). Every figure is FASTSim's: fuel kWh, SOC-corrected fuel,
-maximum speed miss, end SOC.
+trip: 4 x WLTP-C3 (93.1 km, the trip evaluated in training), a mixed trip of 80.9 km none of
+whose cycles the training drove (a validation trip now: six rounds of settings were chosen on
+it), and two test trips unlike the training ones, 6 x UDDS (72 km, urban) and 5 x HWFET (82 km,
+highway). DP, A-ECMS (causal adaptive ECMS with a SOC line in distance, calibrated on 4 x
+WLTP-C3), ECMS (its equivalence factor by bisection for the trip) and the rule run once per
+(vehicle, trip) from the same start, kept in --out/refs.csv (delete it after changing any of
+them). Every figure is FASTSim's: fuel kWh, SOC-corrected fuel, maximum speed miss, end SOC.
 
 A cell passes when RL's fuel is at most 1.03 x DP's on 4 x WLTP-C3 and 1.06 x DP's on the mixed
 trip, its end SOC within 0.02 of DP's, its fuel at most the rule's and its maximum speed miss
@@ -35,13 +38,18 @@ from _bench import evaluate_final, train_timed, trained_earlier
 
 WLTP_TRIP = "wltp_c3*4"
 MIXED_TRIP = "udds+hwfet+us06+hwfet+udds+nedc"
+URBAN_TRIP, HIGHWAY_TRIP = "udds*6", "hwfet*5"
 FUEL_LIMIT = {WLTP_TRIP: 1.03}   # x DP's fuel; other trips OTHER_LIMIT
 OTHER_LIMIT = 1.06
 MISS_SLACK_MPS = 0.1
 SOC_TOLERANCE = 0.02
 REF_METRICS = ("fuel_kwh", "soc_corrected_fuel_kwh", "total_kwh", "max_speed_miss_mps",
                "init_soc", "final_soc")
-STRATEGIES = ("rule", "dp", "ecms")
+STRATEGIES = ("rule", "dp", "ecms", "aecms")
+# Issue 25's check on the vehicles whose batteries no trip here is within: fuel at most this x DP's
+# on every trip, and the median fuel over seeds at most A-ECMS's.
+DEPLETING = ("prius", "cmax", "sonata")
+ISSUE_25_LIMIT = 1.03
 
 
 def _train(vehicle: str, seed: int, out: Path, overrides: list[str]) -> dict:
@@ -86,6 +94,7 @@ def judge(cells: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
     out["rl_fuel_kwh"] = out.fuel_kwh
     out["fuel_over_dp"] = out.fuel_kwh / out.dp_fuel_kwh
     out["ecms_fuel_over_dp"] = out.ecms_fuel_kwh / out.dp_fuel_kwh
+    out["aecms_fuel_over_dp"] = out.aecms_fuel_kwh / out.dp_fuel_kwh
     out["soc_corr_over_dp"] = out.soc_corrected_fuel_kwh / out.dp_soc_corrected_fuel_kwh
     limit = out.cycle.map(FUEL_LIMIT).fillna(OTHER_LIMIT)
     out["ok_vs_dp"] = out.fuel_kwh <= limit * out.dp_fuel_kwh
@@ -97,8 +106,9 @@ def judge(cells: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
 
 
 def report(result: pd.DataFrame, trains: pd.DataFrame, refs: pd.DataFrame, header: str) -> str:
-    cols = ["vehicle", "seed", "cycle", "rl_fuel_kwh", "dp_fuel_kwh", "ecms_fuel_kwh",
-            "rule_fuel_kwh", "fuel_over_dp", "ecms_fuel_over_dp", "soc_corr_over_dp",
+    cols = ["vehicle", "seed", "cycle", "rl_fuel_kwh", "dp_fuel_kwh", "aecms_fuel_kwh",
+            "ecms_fuel_kwh", "rule_fuel_kwh", "fuel_over_dp", "aecms_fuel_over_dp",
+            "ecms_fuel_over_dp", "soc_corr_over_dp",
             "final_soc", "dp_final_soc", "max_speed_miss_mps", "rule_max_speed_miss_mps",
             "passed"]
     lines = [header]
@@ -114,6 +124,7 @@ def report(result: pd.DataFrame, trains: pd.DataFrame, refs: pd.DataFrame, heade
                          f"{row.dp_final_soc:.3f}, miss {row.max_speed_miss_mps:.2f} vs rule "
                          f"{row.rule_max_speed_miss_mps:.2f} m/s)")
         lines.append(f"\ncells passed: {int(result.passed.sum())} / {len(result)}")
+        lines.append("\n" + against_aecms(result))
         lines.append("\nreferences (from full):")
         lines.append(refs.sort_values(["vehicle", "cycle", "strategy"]).to_string(index=False))
         lines.append("\ntraining (one process at a time, one torch thread):")
@@ -124,11 +135,30 @@ def report(result: pd.DataFrame, trains: pd.DataFrame, refs: pd.DataFrame, heade
     return "\n".join(lines)
 
 
+def against_aecms(result: pd.DataFrame) -> str:
+    """Issue 25's trip checks on the Prius, the C-MAX and the Sonata: fuel <= 1.03 x DP on every
+    trip, end SOC within 0.02 of DP's, median fuel over seeds at most A-ECMS's."""
+    part = result[result.vehicle.isin(DEPLETING)]
+    if part.empty:
+        return "issue 25's trip checks: none of prius, cmax, sonata run"
+    lines = [f"issue 25 (prius, cmax, sonata): fuel <= {ISSUE_25_LIMIT} x DP on every trip, "
+             f"|end SOC - DP's| <= {SOC_TOLERANCE}, median fuel <= A-ECMS's:"]
+    for (vehicle, trip), group in part.groupby(["vehicle", "cycle"], sort=False):
+        rl, aecms = group.fuel_kwh.median(), float(group.aecms_fuel_kwh.iloc[0])
+        worst = group.fuel_over_dp.max()
+        lines.append(f"  {vehicle:7s} {trip:32s} RL {group.fuel_over_dp.min():.3f}-{worst:.3f} x "
+                     f"DP ({'ok' if worst <= ISSUE_25_LIMIT else 'over'}), A-ECMS "
+                     f"{float(group.aecms_fuel_over_dp.iloc[0]):.3f} x; median fuel RL "
+                     f"{rl:.3f} against A-ECMS {aecms:.3f} ({'ok' if rl <= aecms else 'above'}); "
+                     f"end SOC {'ok' if group.ok_soc.all() else 'off'}")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vehicles", default="prius,volt,cmax,i3,sonata")
     parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--trips", default=f"{WLTP_TRIP},{MIXED_TRIP}")
+    parser.add_argument("--trips", default=f"{WLTP_TRIP},{MIXED_TRIP},{URBAN_TRIP},{HIGHWAY_TRIP}")
     parser.add_argument("--out", default="outputs/bench/trips")
     parser.add_argument("--results", default=str(Path(__file__).parent / "results" /
                                                   "bench_trips"),

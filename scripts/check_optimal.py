@@ -3,16 +3,15 @@
     python scripts/check_optimal.py [--vehicles prius,volt,cmax,i3,sonata]
         [--cycles wltp_c3,udds,hwfet] [--starts cd,cs] [--out results.csv]
 
-For every vehicle, cycle and start (cd: FASTSim's start, max_soc for PHEVs; cs: min_soc +
-env.cs_soc_margin) it runs the rule, DP and ECMS and checks:
+For every vehicle, cycle and start (cd: FASTSim's start, max_soc for PHEVs; cs: the
+charge-sustaining start, `cs_start_soc`) it runs the rule, DP and ECMS and checks:
   dp<=rule   DP no worse than the rule: it is the optimum on the same loop, so anything else is a
              bug. CD compares total_kwh; CS compares soc_corrected_fuel_kwh, since the rule does
              not end at its start SOC (the final SOCs are printed too).
-  ecms       ECMS between DP and rule. CD: on total_kwh. CS: ECMS no better than DP on fuel_kwh,
-             the objective both minimise with the final SOC within cs_soc_tol of the start (the
-             DP may use that tolerance, and soc_corrected_fuel_kwh prices the last 0.001 of SOC
-             at about 3 kWh of fuel per kWh, where the two then tie), and no worse than the rule
-             on soc_corrected_fuel_kwh.
+  ecms       ECMS between DP and rule. CD: on total_kwh. CS: on soc_corrected_fuel_kwh, the
+             objective the DP minimises (its end SOC priced as the correction prices it), ECMS
+             no better than DP by more than DP's stated grid error (hev_rl/optimal/dp.py
+             STATED_ERROR), and no worse than the rule.
   gap        the DP's forward re-simulation (objective + penalties) within 0.5 % of the DP's own
              cost estimate.
 Equal within EQUAL_REL counts as "no worse" (the CD optimum is often all-electric, as the rule).
@@ -43,24 +42,24 @@ def check_case(vehicle: str, cycle: str, start: str) -> dict:
     from hev_rl.optimal.problem import default_settings
     from hev_rl.simulate import resolve_cycle, resolve_vehicle
 
+    from hev_rl.optimal.dp import STATED_ERROR
+    from hev_rl.sim.run import cs_start_soc
+
     veh, cyc = resolve_vehicle(vehicle), resolve_cycle(cycle)
-    init_soc = None if start == "cd" else veh.min_soc + default_settings().cs_soc_margin
+    init_soc = None if start == "cd" else cs_start_soc(veh, default_settings().cs_soc_margin)
     rule = simulate(veh, cyc, "rule", init_soc)
     dp = optimal(veh, cyc, "dp", init_soc)
     ecms = optimal(veh, cyc, "ecms", init_soc)
     metric = metric_for(start)
     r, d, e = (getattr(res, metric) for res in (rule, dp, ecms))
-    tol = default_settings().cs_soc_tol
-    same_problem = start == "cs" and all(abs(res.final_soc - res.init_soc) <= tol
-                                         for res in (dp, ecms))
-    if same_problem:
-        ecms_between = no_worse(dp.fuel_kwh, ecms.fuel_kwh) and no_worse(e, r)
+    if start == "cs":
+        ecms_between = e >= d * (1 - STATED_ERROR) and no_worse(e, r)
     else:
         ecms_between = no_worse(d, e) and no_worse(e, r)
     return {
         "vehicle": vehicle, "cycle": cycle, "start": start, "metric": metric,
         "init_soc": dp.init_soc, "rule": r, "dp": d, "ecms": e,
-        "fuel_dp": dp.fuel_kwh, "fuel_ecms": ecms.fuel_kwh, "same_problem": same_problem,
+        "fuel_dp": dp.fuel_kwh, "fuel_ecms": ecms.fuel_kwh,
         "soc_rule": rule.final_soc, "soc_dp": dp.final_soc, "soc_ecms": ecms.final_soc,
         "ecms_s": ecms.equivalence_factor, "dp_est": dp.estimate_kwh,
         "gap_pct": 100 * dp.estimate_gap, "miss_dp": dp.max_speed_miss_mps,
@@ -79,14 +78,10 @@ def explain(row: dict) -> list[str]:
                      f"(final SOC DP {row['soc_dp']:.4f}, rule {row['soc_rule']:.4f}; "
                      f"speed miss DP {row['miss_dp']:.3g}, rule {row['miss_rule']:.3g} m/s)")
     if not row["ecms_between"]:
-        if row["same_problem"] and row["fuel_ecms"] < row["fuel_dp"]:
-            notes.append(f"{name}: ECMS fuel {row['fuel_ecms']:.4f} below DP {row['fuel_dp']:.4f}"
-                         " with both charge-balanced: the DP grid misses the optimum")
-        else:
-            side = "below DP" if row["ecms"] < row["dp"] else "above the rule"
-            notes.append(f"{name}: ECMS {row['ecms']:.4f} {side} on {row['metric']} (DP "
-                         f"{row['dp']:.4f}, rule {row['rule']:.4f}); final SOC ECMS "
-                         f"{row['soc_ecms']:.4f}, DP {row['soc_dp']:.4f}")
+        side = "below DP" if row["ecms"] < row["dp"] else "above the rule"
+        notes.append(f"{name}: ECMS {row['ecms']:.4f} {side} on {row['metric']} (DP "
+                     f"{row['dp']:.4f}, rule {row['rule']:.4f}); final SOC ECMS "
+                     f"{row['soc_ecms']:.4f}, DP {row['soc_dp']:.4f}")
     if not row["gap_ok"]:
         notes.append(f"{name}: forward re-simulation {row['gap_pct']:+.3f} % from the DP "
                      f"estimate {row['dp_est']:.4f} kWh")

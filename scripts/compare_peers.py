@@ -54,7 +54,8 @@ INSTALL_HINT = "pip install -e '.[peers]'"
 CELL_KEYS = ["experiment", "algo", "settings", "seed", "vehicle"]
 RESULT_COLUMNS = [*CELL_KEYS, "cycle", "episode", "env_steps", "soc_corrected_fuel_kwh",
                   "dp_soc_corrected_fuel_kwh", "share_of_dp_pct", "on_dp_trace", "max_speed_miss_mps",
-                  "dp_max_speed_miss_mps", "init_soc", "final_soc", "wall_s", "env_steps_per_s"]
+                  "dp_max_speed_miss_mps", "init_soc", "final_soc", "wall_s", "env_steps_per_s",
+                  "aecms_share_of_dp_pct"]
 
 
 class InputError(Exception):
@@ -221,14 +222,15 @@ class Scorer:
 
         self.problem = problem
         self.cycles = {name: resolve_cycle(name) for name in cycle_names}
-        self.dp = {}
+        self.dp, self.aecms = {}, {}
         for name, cyc in self.cycles.items():
-            key = (problem.vehicle.scenario_name, name)
-            if key not in dp_cache:
-                init_soc = PowerSplitEnv(problem.vehicle, cyc, problem.score_env_cfg,
-                                         problem.reward_cfg).runs.init_soc
-                dp_cache[key] = optimal(problem.vehicle, cyc, "dp", init_soc=init_soc)
-            self.dp[name] = dp_cache[key]
+            for method, kept in (("dp", self.dp), ("aecms", self.aecms)):
+                key = (problem.vehicle.scenario_name, name, method)
+                if key not in dp_cache:
+                    init_soc = PowerSplitEnv(problem.vehicle, cyc, problem.score_env_cfg,
+                                             problem.reward_cfg).runs.init_soc
+                    dp_cache[key] = optimal(problem.vehicle, cyc, method, init_soc=init_soc)
+                kept[name] = dp_cache[key]
 
     def score(self, policy) -> list[dict]:
         """One row per cycle: the policy's metrics, DP's, and the share of DP."""
@@ -252,7 +254,11 @@ class Scorer:
                          "on_dp_trace": bool(shared.on_dp_trace),
                          "max_speed_miss_mps": res.max_speed_miss_mps,
                          "dp_max_speed_miss_mps": dp.max_speed_miss_mps,
-                         "init_soc": res.metrics["init_soc"], "final_soc": res.final_soc})
+                         "init_soc": res.metrics["init_soc"], "final_soc": res.final_soc,
+                         # causal adaptive ECMS from the same start: the best control here that
+                         # needs no training (hev_rl/optimal/aecms.py)
+                         "aecms_share_of_dp_pct": 100 * dp.soc_corrected_fuel_kwh
+                         / self.aecms[name].soc_corrected_fuel_kwh})
         return rows
 
 
@@ -529,6 +535,10 @@ def markdown(final: pd.DataFrame, experiment: str) -> str:
                          + f" | {_median_range(per_seed.max_speed_miss_mps.max(), '.2f')}"
                          + f" | {_median_range(per_seed.wall_s.first(), '.0f')}"
                          + f" | {_median_range(per_seed.env_steps_per_s.first(), '.0f')} |")
+        if "aecms_share_of_dp_pct" in by_vehicle and by_vehicle.aecms_share_of_dp_pct.notna().any():
+            aecms = [f"{by_vehicle[by_vehicle.cycle == c].aecms_share_of_dp_pct.iloc[0]:.1f}"
+                     for c in cycles]
+            lines.append("| A-ECMS (causal, no training) | " + " | ".join(aecms) + " | | | |")
         lines += ["", *verdict(by_vehicle), ""]
     return "\n".join(lines)
 

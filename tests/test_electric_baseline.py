@@ -94,3 +94,30 @@ def test_bad_input():
     with pytest.raises(HevRlError, match="needs agent.gamma=0"):
         check_train_config(cfg)
     check_train_config(compose("train", ["experiment=cs", ON]))
+
+
+def test_priced_at_s0_the_baseline_is_the_cycles_alone_and_any_gamma_may_use_it():
+    """electric_baseline_price=s0: at every probed state the reward's difference from the
+    unbaselined one is s0 x the electric estimate of the step's cycle power (written out here),
+    whatever the SOC's feedback makes s there; so the baseline is a function of the cycle alone,
+    and a critic with gamma > 0 may fit it (the check lets it)."""
+    s0_only = "reward.electric_baseline_price=s0"
+    on, off = _env("cs", "prius", "wltp_c3", ON, s0_only), _env("cs", "prius", "wltp_c3", OFF)
+    for env in (on, off):
+        env.reset(seed=3)
+    veh = resolve_vehicle("prius")
+    s0 = on.runs.reward.coeffs["equivalence_factor"]
+    rng = np.random.default_rng(0)
+    far_from_s0 = 0
+    for _ in range(300):
+        runs = on.runs
+        i = int(runs.index[0]) + 1
+        demand_kw, dt = runs.demand_kw[0][i], runs.cycles[0].dt_s[i]
+        s = runs.equivalence()[0]
+        u = np.array([rng.uniform(-1.0, 1.0)])
+        r_on, r_off = on.step(u)[1], off.step(u)[1]
+        expected = s0 * float(electric_battery_kw(veh, np.array([demand_kw]))[0]) * dt
+        assert r_on - r_off == pytest.approx(expected, rel=1e-9, abs=1e-9)
+        far_from_s0 += abs(s - s0) > 0.05 and abs(demand_kw) > 1.0
+    assert far_from_s0 > 10  # where the step's own s would have given another baseline
+    check_train_config(compose("train", ["experiment=cs", ON, s0_only, "agent.gamma=0.99"]))

@@ -337,3 +337,41 @@ def test_dp_matches_brute_force_on_a_non_paper_hev():
     result = solve(problem, "dp")
     assert result.cost_kwh == pytest.approx(best_kwh, rel=1e-6)
     assert result.estimate_kwh >= best_kwh * (1 - 1e-6)
+
+
+def test_dp_prices_the_end_soc_as_the_soc_correction_does(tmp_path):
+    """Charge sustaining, the DP minimises what the tables score: with the end SOC free within
+    cs_soc_tol and unpriced (prices 0), it ended at the band's bottom, where the correction
+    charged the deficit (Prius, WLTP-C3's first 300 s: 1.7 % above ECMS's SOC-corrected fuel);
+    priced, it does not, its SOC-corrected fuel is lower, and the prices it used are its own
+    run's (within the 1 % it settles them to)."""
+    from conftest import write_cycle_head
+
+    from hev_rl.optimal.dp import PRICE_TOLERANCE
+    from hev_rl.sim.run import soc_correction_prices
+
+    cyc = resolve_cycle(str(write_cycle_head(tmp_path, "wltc_3b", 301)))
+    veh = load_vehicle(PRIUS_DB_ID)
+    problem = make_problem(veh, cyc, "cs", default_settings())
+    priced = solve(problem, "dp")
+    unpriced = solve(replace(problem, soc_prices=(0.0, 0.0)), "dp")
+    assert unpriced.final_soc < unpriced.init_soc - 0.0005       # at the band's bottom
+    assert priced.final_soc >= priced.init_soc - 1e-4
+    assert priced.soc_corrected_fuel_kwh < 0.995 * unpriced.soc_corrected_fuel_kwh
+    own = [float(p[0]) for p in soc_correction_prices(veh, priced.traces[None])]
+    for used, run in zip(priced.soc_prices, own, strict=True):
+        assert used == pytest.approx(run, rel=PRICE_TOLERANCE)
+
+
+def test_where_no_run_can_end_balanced_the_dp_is_the_optimum_within_the_wider_band():
+    """The 2016 BMW i3 REx on US06: its 25 kW range extender cannot sustain the charge, so no
+    run ends within cs_soc_tol; the DP then ends within cs_fallback_tol, the end SOC priced as
+    the correction prices it, below the SOC-corrected fuel of the DP held at cs_soc_tol."""
+    veh = load_vehicle(15)
+    settings = default_settings(soc_points=600)
+    problem = make_problem(veh, resolve_cycle("us06"), "cs", settings)
+    wide = solve(problem, "dp")
+    held = solve(replace(problem, band_tol=settings.cs_soc_tol), "dp")
+    assert not held.balanced and not wide.balanced
+    assert -settings.cs_fallback_tol - 1e-3 <= wide.final_soc - wide.init_soc < -settings.cs_soc_tol
+    assert wide.soc_corrected_fuel_kwh < held.soc_corrected_fuel_kwh

@@ -88,9 +88,11 @@ def test_sb3_sac_trains_a_few_hundred_steps(peers, cs_problem):
         assert np.array_equal(p.detach().numpy(), q.detach().numpy())
 
 
-def test_sb3_policy_is_scored_from_the_cs_start_against_dp(peers, tmp_path, cycle_head):
+def test_sb3_policy_is_scored_from_the_cs_start_against_dp(peers, tmp_path, cycle_head,
+                                                           quick_aecms):
     """The scorer drives our evaluation through the SB3 adapter from the charge-sustaining
-    start, even for the paper's set-up (which trains from FASTSim's start), against DP."""
+    start, even for the paper's set-up (which trains from FASTSim's start), against DP, with
+    A-ECMS's share beside it; the table gives A-ECMS its row."""
     import stable_baselines3
 
     problem = peers.compose_problem("default", "prius", 0, 1)
@@ -115,6 +117,15 @@ def test_sb3_policy_is_scored_from_the_cs_start_against_dp(peers, tmp_path, cycl
     assert ranked.isna().tolist() == [not on_trace, on_trace]
     # Deterministic: the same policy scores the same twice.
     assert scorer.score(peers.SB3Policy(model))[0] == pytest.approx(row, nan_ok=True)
+    aecms = scorer.aecms[short]
+    assert aecms.init_soc == pytest.approx(cs_start)
+    assert row["aecms_share_of_dp_pct"] == pytest.approx(
+        100 * dp.soc_corrected_fuel_kwh / aecms.soc_corrected_fuel_kwh)
+    final = pd.DataFrame([{**dict.fromkeys(peers.RESULT_COLUMNS, 0.0), **row, "experiment": "cs",
+                           "algo": "sac", "settings": "default", "seed": 0, "vehicle": "prius",
+                           "episode": 1}])
+    table = peers.markdown(final[peers.RESULT_COLUMNS], "cs")
+    assert f"| A-ECMS (causal, no training) | {row['aecms_share_of_dp_pct']:.1f} |" in table
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "ddpg"])

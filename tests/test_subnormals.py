@@ -114,8 +114,10 @@ def test_moments_decaying_through_the_subnormals_leave_the_weights_as_ieee_does(
     """The mechanism as training meets it: moments of the dead unit's weights start normal
     (1e-37) and shrink by beta1 per update, below float32's least normal after ~20 of the 60
     updates; IEEE keeps them as subnormals, the flush makes them 0. Every weight (the dead
-    unit's included, 0.01 to 100 in size) ends equal to the bit. (A weight within ~1e-30 of 0
-    could take another last bit: the claim is measured, not guaranteed.)"""
+    unit's included, 0.01 to 100 in size) ends equal to the bit. That holds on any CPU by design:
+    both runs use the same kernels, and the flush changes only values below 1.2e-38, which move
+    a weight by at most lr x 1.2e-38 / eps per update, below half the last bit of any weight
+    above ~1e-26 (a weight that near 0 could take another last bit)."""
     rng = np.random.default_rng(4)
     batches = [make_batch(rng, 16) for _ in range(60)]
     agents = {}

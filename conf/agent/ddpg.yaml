@@ -35,6 +35,9 @@ flush_subnormals: true
 mc_samples: 20            # stochastic critic passes for the Q mean and spread at evaluation
 gamma: 0.95               # short horizon: in this problem a bad split costs at once (fuel,
                           # or a speed miss when the battery is empty); measured more stable
+# Steps per return in the critic's target (hev_rl/agent/nstep.py): R = sum of gamma^j r over n
+# steps, then gamma^n Q' (fewer steps at a cycle's end). 1: one-step DDPG.
+n_step: 1
 tau: 0.005                # Polyak averaging of the target networks
 actor_lr: 3.0e-4           # slower than the critic: the actor exploits critic errors less
 critic_lr: 1.0e-3

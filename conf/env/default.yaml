@@ -15,6 +15,13 @@ cs_soc_margin: 0.05
 # power, so in kW its best operating point is one action whatever the demand.
 a_max: 1.0
 action_map: deadband
+# What the agent's action is: "direct", the split itself (through action_map); or
+# "aecms_residual", a correction of causal adaptive ECMS's equivalence factor,
+# s = s_reward + residual_s_range x u, the split then being A-ECMS's argmin of fuel + s x
+# battery power over its candidate engine powers (hev_rl/optimal/aecms.py): a model inside the
+# policy at run time. Needs reward=equivalent_fuel and action_map engine_kw.
+policy: direct
+residual_s_range: 0.5
 # Observation scaling: speeds / speed_scale_mps, acceleration / accel_scale_mps2; SOC is
 # mapped to [0, 1] over the vehicle's SOC window.
 speed_scale_mps: 40.0

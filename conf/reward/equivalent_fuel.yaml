@@ -59,3 +59,9 @@ a2_per_mps: 0.0
 # moves the optimum). Measured (docs/trips.md, fifth round): experiment=trip 29 of 30 cells (26
 # without), on there; experiment=cs, Prius seeds 0-2, no gain (WLTP-C3 97.9 against 98.2 % of DP).
 electric_baseline: false
+# What the baseline prices the electric drive at: "step", the step's own s (with its SOC
+# feedback: a function of the state, which moves the optimum unless gamma is 0); or "s0", s0 alone:
+# then the baseline is a function of the cycle alone (the trace, not the achieved speed), which no
+# action changes, so it moves no action's ranking whatever gamma, and the critic is spared the
+# price of the demand.
+electric_baseline_price: step

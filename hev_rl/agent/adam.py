@@ -5,8 +5,8 @@ into one flat tensor (each becomes a view of it, `flatten_parameters_`), so that
 elementwise ops on one tensor: torch's optimiser spends ~0.15 ms of bookkeeping per step, and
 even its multi-tensor (`_foreach_`) ops loop over the tensors one by one on a CPU (0.19 ms per
 step for the critic's eight), more than the maths for networks of this size, and DDPG steps
-two optimisers per environment step. Per element the arithmetic is the same, so the result is
-the same to the bit (tests/test_agent.py).
+two optimisers per environment step. Per element the arithmetic is the same
+(tests/test_agent.py checks it against torch.optim.Adam).
 """
 
 from __future__ import annotations

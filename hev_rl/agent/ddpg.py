@@ -80,7 +80,7 @@ class DDPG:
                  action_cap: tuple[int, float] | None = None):
         """`explicit_gradients`: one critic without actor search (every preset) takes its
         gradients from the networks' explicit backward (hev_rl/agent/networks.py), autograd's
-        to the bit and ~25 % faster (scripts/bench_update.py), in every update whose smoothing
+        up to float32 rounding and ~25 % faster (scripts/bench_update.py), in every update whose smoothing
         spread is 0. False, twin critics, the search or a smoothing spread above 0 use autograd
         (the reference the explicit path is tested against).
 
@@ -190,6 +190,8 @@ class DDPG:
         next_obs = torch.as_tensor(batch.next_obs)
         not_done = 1.0 - torch.as_tensor(batch.terminated)
         weight = torch.as_tensor(batch.weight)
+        # gamma^m of an m-step return (agent.n_step); a one-step transition's is gamma
+        discount = self.gamma if batch.discount is None else torch.as_tensor(batch.discount)
 
         if self.gamma == 0.0:
             # A one-step critic (experiment=cs) bootstraps nothing: skipping the target networks'
@@ -201,7 +203,7 @@ class DDPG:
                 next_q = self.critic_targets[0](next_obs, next_u)
                 for target in self.critic_targets[1:]:
                     next_q = torch.minimum(next_q, target(next_obs, next_u))
-                target_q = reward + self.gamma * not_done * next_q
+                target_q = reward + discount * not_done * next_q
         if self.explicit_gradients and sigma <= 0:
             td_error, critic_loss, actor_loss = self._explicit_steps(obs, action, target_q, weight)
             polyak_update(self._polyak_online, self._polyak_target, self.tau)
@@ -263,7 +265,8 @@ class DDPG:
         """The critic's and the actor's steps of `update` (one critic, plain DDPG actor loss
         with the optional prior), with the losses' gradients written out. Each line is the op
         autograd's backward of the same loss runs, in its order, so that the result is the
-        autograd path's to the bit: the mean's 1/n, then the weight, then pow's 2 x error."""
+        autograd path's up to the BLAS kernels' summation order (to the bit where they agree):
+        the mean's 1/n, then the weight, then pow's 2 x error."""
         n = obs.shape[0]
         self.critic.set_dropout(True)  # the critic learns under its MC-dropout noise
         q, tape = self.critic.forward_tape(obs, action)

@@ -121,8 +121,10 @@ def backward(weights: list[tuple[torch.Tensor, torch.Tensor]], tape: Tape, grad:
     Returns the parameters' gradients (weight, bias per layer, in `parameters()` order; empty
     if not `params`) and the gradient with respect to the stack's input (if `input_grad`). Each
     op is the one torch's autograd runs for F.linear, relu and dropout (addmm's backward: grad^T
-    x and grad W; relu's: threshold_backward), so the gradients are autograd's to the bit
-    (tests/test_agent.py). Without the graph's bookkeeping an update is ~25 % faster: with
+    x and grad W; relu's: threshold_backward), so the gradients are autograd's up to float32
+    rounding: a matrix product's summation order is its BLAS kernel's choice, which differs
+    between CPUs (equal to the bit on the Intel machines measured, the last bits apart on an AMD
+    EPYC; tests/test_agent.py). Without the graph's bookkeeping an update is ~25 % faster: with
     networks this small the autograd engine costs about as much as the arithmetic.
 
     `out` (with `params`): a tensor per parameter (e.g. `Adam.grad_views`) that the gradients

@@ -22,18 +22,24 @@ class Batch(NamedTuple):
     terminated: np.ndarray  # (n,) 1.0 where the episode really ended (never at a cycle's end)
     weight: np.ndarray     # (n,) importance weights (1 for uniform replay)
     index: np.ndarray      # (n,) buffer slots, for priority updates
+    # (n,) the discount of next_obs's value: gamma^m for an m-step return (agent.n_step; m < n
+    # at a cycle's end); None: the agent's gamma (a one-step transition)
+    discount: np.ndarray | None = None
 
 
 class ReplayBuffer:
     """A ring buffer of transitions, sampled uniformly."""
 
-    def __init__(self, capacity: int, obs_dim: int, act_dim: int, seed: int):
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int, seed: int,
+                 gamma: float = 0.0):
         self.capacity = int(capacity)
+        self.gamma = float(gamma)  # the discount of a one-step transition
         self.obs = np.zeros((self.capacity, obs_dim), dtype=np.float32)
         self.action = np.zeros((self.capacity, act_dim), dtype=np.float32)
         self.reward = np.zeros(self.capacity, dtype=np.float32)
         self.next_obs = np.zeros((self.capacity, obs_dim), dtype=np.float32)
         self.terminated = np.zeros(self.capacity, dtype=np.float32)
+        self.discount = np.zeros(self.capacity, dtype=np.float32)
         self.size = 0
         self.cursor = 0
         self.rng = np.random.default_rng(seed)
@@ -41,8 +47,9 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size
 
-    def add(self, obs, action, reward, next_obs, terminated) -> np.ndarray:
-        """Store a batch of transitions (leading dimension n); returns their slots."""
+    def add(self, obs, action, reward, next_obs, terminated, discount=None) -> np.ndarray:
+        """Store a batch of transitions (leading dimension n); returns their slots. `discount`:
+        of next_obs's value (an n-step return's gamma^m); None: gamma (one step)."""
         obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.obs.shape[1])
         n = obs.shape[0]
         slots = (self.cursor + np.arange(n)) % self.capacity
@@ -51,13 +58,16 @@ class ReplayBuffer:
         self.reward[slots] = np.asarray(reward, dtype=np.float32).reshape(n)
         self.next_obs[slots] = np.asarray(next_obs, dtype=np.float32).reshape(n, -1)
         self.terminated[slots] = np.asarray(terminated, dtype=np.float32).reshape(n)
+        self.discount[slots] = np.asarray(self.gamma if discount is None else discount,
+                                          dtype=np.float32).reshape(-1)
         self.cursor = int((self.cursor + n) % self.capacity)
         self.size = int(min(self.size + n, self.capacity))
         return slots
 
     def _batch(self, index: np.ndarray, weight: np.ndarray) -> Batch:
         return Batch(self.obs[index], self.action[index], self.reward[index],
-                     self.next_obs[index], self.terminated[index], weight, index)
+                     self.next_obs[index], self.terminated[index], weight, index,
+                     self.discount[index])
 
     def sample(self, batch_size: int, progress: float = 0.0) -> Batch:
         index = self.rng.integers(0, self.size, size=batch_size)
@@ -70,13 +80,16 @@ class ReplayBuffer:
         n = self.size
         return {"obs": self.obs[:n].copy(), "action": self.action[:n].copy(),
                 "reward": self.reward[:n].copy(), "next_obs": self.next_obs[:n].copy(),
-                "terminated": self.terminated[:n].copy(), "size": n, "cursor": self.cursor,
+                "terminated": self.terminated[:n].copy(), "discount": self.discount[:n].copy(),
+                "size": n, "cursor": self.cursor,
                 "rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         n = int(state["size"])
         for name in ("obs", "action", "reward", "next_obs", "terminated"):
             getattr(self, name)[:n] = state[name]
+        # checkpoints written before n-step returns hold one-step transitions only
+        self.discount[:n] = state["discount"] if "discount" in state else self.gamma
         self.size, self.cursor = n, int(state["cursor"])
         self.rng.bit_generator.state = state["rng"]
 
@@ -91,14 +104,14 @@ class PrioritizedReplayBuffer(ReplayBuffer):
     """
 
     def __init__(self, capacity: int, obs_dim: int, act_dim: int, seed: int, alpha: float,
-                 beta0: float, eps: float):
-        super().__init__(capacity, obs_dim, act_dim, seed)
+                 beta0: float, eps: float, gamma: float = 0.0):
+        super().__init__(capacity, obs_dim, act_dim, seed, gamma)
         self.alpha, self.beta0, self.eps = float(alpha), float(beta0), float(eps)
         self.tree = SumTree(self.capacity)
         self.max_priority = 1.0  # in alpha space
 
-    def add(self, obs, action, reward, next_obs, terminated) -> np.ndarray:
-        slots = super().add(obs, action, reward, next_obs, terminated)
+    def add(self, obs, action, reward, next_obs, terminated, discount=None) -> np.ndarray:
+        slots = super().add(obs, action, reward, next_obs, terminated, discount)
         self.tree.update(slots, self.max_priority)
         return slots
 

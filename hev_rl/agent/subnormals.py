@@ -13,8 +13,9 @@ they are 0 instead.
 What it changes: only values below 1.2e-38, which, added to weights of order 1e-2, change no
 bit of them (a weight within ~1e-30 of 0 could take another last bit: the equality is
 measured, not guaranteed). Measured side by side (scripts/bench_subnormals.py, scripts/results/
-bench_subnormals.txt): the same final weights to the bit on experiment=cs (Prius s0-2),
-experiment=trip and the paper's defaults (s0), in 0.92-0.96 x the training time. The
+bench_subnormals.txt, on one Intel machine): the same final weights to the bit on
+experiment=cs (Prius s0-2), experiment=trip and the paper's defaults (s0), in 0.92-0.96 x the
+training time. Both sides run the same kernels, so the argument holds on any CPU. The
 mode is the calling thread's (the learner runs on one, train.torch_threads = 1) and is restored
 on leaving, so the simulator and the scoring around the update keep IEEE arithmetic. With
 train.torch_threads > 1, torch's worker threads keep IEEE arithmetic (correct, less fast).

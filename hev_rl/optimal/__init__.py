@@ -146,7 +146,7 @@ def solve(problem: Problem, method: str) -> OptimalResult:
     miss_mps = float(np.maximum(cyc.speed_mps - traces[0, :, P.MPS_ACH], 0.0).sum())
     final_soc = traces[0, -1, P.SOC]
     penalty_kj = (problem.settings.speed_miss_kj_per_mps * miss_mps
-                  + float(problem.terminal_penalty_kj(final_soc)))
+                  + float(solved.terminal_penalty_kj(final_soc)))
     cost_kj = metrics["fuel_kwh" if problem.charge_sustaining else "total_kwh"] * 3600.0 \
         + penalty_kj + float(solved.terminal_price_kj(final_soc))
     return OptimalResult(

@@ -32,8 +32,10 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -264,22 +266,63 @@ def calibrate_trip(veh: Vehicle, settings: Mapping[str, Any] | None = None) -> C
     return best[1]
 
 
+# The code a calibration depends on: a cached one is used only while these files are unchanged.
+_SOURCES = ("optimal/aecms.py", "optimal/kernels.py", "env.py", "reward.py", "sim/physics.py",
+            "sim/augment.py", "sim/cycle.py", "sim/vehicle.py")
+
+
+def cache_dir() -> Path:
+    """Where calibrations are kept between processes: $HEV_RL_CACHE, else ~/.cache/hev-rl."""
+    root = os.environ.get("HEV_RL_CACHE")
+    return (Path(root) if root else Path.home() / ".cache" / "hev-rl") / "aecms"
+
+
+def _cache_key(veh: Vehicle, trip: bool, settings: Mapping[str, Any]) -> str:
+    """A digest of everything a calibration depends on: the vehicle's inputs, the settings and
+    the source of the code that runs it."""
+    import hashlib
+
+    package = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    digest.update(json.dumps({"params": dict(veh.params), "trip": bool(trip),
+                              "settings": dict(settings)}, sort_keys=True, default=str).encode())
+    for name in _SOURCES:
+        digest.update((package / name).read_bytes())
+    return digest.hexdigest()[:32]
+
+
 @functools.lru_cache(maxsize=64)
-def _calibrated(vehicle_key: str, trip: bool, settings_key: str) -> Calibration:
+def _calibrated(key: str, vehicle_node: str, trip: bool, settings_json: str) -> Calibration:
+    from hev_rl import runs
     from hev_rl.config import vehicle_from_config
 
-    veh = vehicle_from_config(json.loads(vehicle_key))
-    settings = json.loads(settings_key)
-    return calibrate_trip(veh, settings) if trip else calibrate_cs(veh, settings)
+    path = cache_dir() / f"{key}.json"
+    if path.is_file():
+        try:
+            return Calibration(**json.loads(path.read_text()))
+        except (ValueError, TypeError):
+            pass  # a damaged or older file: calibrate again and replace it
+    veh = vehicle_from_config(json.loads(vehicle_node))
+    settings = json.loads(settings_json)
+    calib = calibrate_trip(veh, settings) if trip else calibrate_cs(veh, settings)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        runs.write_atomic(path, json.dumps(calib.summary(), indent=1))
+    except OSError:
+        pass  # no cache where nothing can be written: calibrated again next time
+    return calib
 
 
 def calibration(veh: Vehicle, trip: bool, settings: Mapping[str, Any] | None = None
                 ) -> Calibration:
-    """`calibrate_cs` or `calibrate_trip` for `veh`, computed once per process."""
+    """`calibrate_cs` or `calibrate_trip` for `veh`: computed once and kept in `cache_dir()`
+    (a minute per vehicle), keyed by the vehicle's inputs, the settings and the code."""
+    settings = dict(settings or aecms_settings())
     described = veh.describe()
     node = {**described["overrides"], "db_id": described["db_id"], "file": described["file"]}
-    return _calibrated(json.dumps(node, sort_keys=True, default=str), bool(trip),
-                       json.dumps(dict(settings or aecms_settings()), sort_keys=True))
+    return _calibrated(_cache_key(veh, trip, settings), json.dumps(node, sort_keys=True,
+                                                                    default=str),
+                       bool(trip), json.dumps(settings, sort_keys=True))
 
 
 def aecms_reward(calib: Calibration, reward_cfg: Mapping[str, Any]) -> dict[str, Any]:

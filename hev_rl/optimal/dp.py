@@ -122,7 +122,23 @@ def forward(problem: Problem, cost_to_go: np.ndarray) -> tuple[np.ndarray, np.nd
 
 def solve_dp(problem: Problem) -> DpSolution:
     """The DP solution of `problem`; charge sustaining without given `soc_prices`, with the
-    end SOC priced at its own run's prices (see the module docstring)."""
+    end SOC priced at its own run's prices (see the module docstring), and where its run cannot
+    end within cs_soc_tol of the start, within cs_fallback_tol (the end then priced alone)."""
+    solution = _solve_priced(problem)
+    tol = problem.settings.cs_soc_tol
+    if (problem.charge_sustaining and problem.band_tol is None
+            and abs(_end_soc(solution) - problem.init_soc) > tol + 1e-9):
+        wider = _solve_priced(replace(problem, band_tol=problem.settings.cs_fallback_tol))
+        return replace(wider, solves=solution.solves + wider.solves)
+    return solution
+
+
+def _end_soc(solution: DpSolution) -> float:
+    return float(_simulated(solution.problem, solution.actions)[-1, P.SOC])
+
+
+def _solve_priced(problem: Problem) -> DpSolution:
+    """`_solve_on_grid`, charge sustaining with the end SOC's prices settled on its own run."""
     if not problem.charge_sustaining or problem.soc_prices is not None:
         return _solve_on_grid(problem)
     prices = nominal_soc_prices(problem.vehicle)

@@ -55,6 +55,7 @@ class Settings:
     a_max: float
     cs_soc_margin: float
     cs_soc_tol: float
+    cs_fallback_tol: float
     speed_miss_kj_per_mps: float
     terminal_kj_per_kj: float
     ecms_s_low: float
@@ -84,15 +85,19 @@ class Settings:
         if not isinstance(self.ecms_bisection_steps, (int, np.integer)) or self.ecms_bisection_steps < 1:
             raise HevRlError(f"{KEYS['ecms_bisection_steps']}={self.ecms_bisection_steps!r}: "
                              "must be an integer >= 1")
-        for name in ("a_max", "cs_soc_tol", "speed_miss_kj_per_mps", "terminal_kj_per_kj"):
+        for name in ("a_max", "cs_soc_tol", "cs_fallback_tol", "speed_miss_kj_per_mps",
+                     "terminal_kj_per_kj"):
             _check_number(name, getattr(self, name), positive=True)
         for name in ("soc_band_margin", "cs_soc_margin", "ecms_s_low", "ecms_s_high",
                      "ecms_soc_feedback"):
             _check_number(name, getattr(self, name), positive=False)
-        for name in ("cs_soc_tol", "cs_soc_margin"):
+        for name in ("cs_soc_tol", "cs_soc_margin", "cs_fallback_tol"):
             if not float(getattr(self, name)) < 1:
                 raise HevRlError(f"{KEYS[name]}={getattr(self, name)!r}: a SOC share, must be "
                                  "below 1")
+        if not self.cs_fallback_tol >= self.cs_soc_tol:
+            raise HevRlError(f"cs_fallback_tol={self.cs_fallback_tol!r}: must be at least "
+                             f"cs_soc_tol ({self.cs_soc_tol})")
         if not self.ecms_s_low < self.ecms_s_high:
             raise HevRlError(f"ecms.s_low={self.ecms_s_low} must be below "
                              f"ecms.s_high={self.ecms_s_high}")
@@ -103,6 +108,7 @@ KEYS = {
     "soc_points": "grid.soc_points", "action_points": "grid.action_points",
     "soc_band_margin": "grid.soc_band_margin", "a_max": "env.a_max",
     "cs_soc_margin": "env.cs_soc_margin", "cs_soc_tol": "cs_soc_tol",
+    "cs_fallback_tol": "cs_fallback_tol",
     "speed_miss_kj_per_mps": "penalty.speed_miss_kj_per_mps",
     "terminal_kj_per_kj": "penalty.terminal_kj_per_kj", "ecms_s_low": "ecms.s_low",
     "ecms_s_high": "ecms.s_high", "ecms_bisection_steps": "ecms.bisection_steps",
@@ -161,6 +167,9 @@ class Problem:
     # CS: the fuel kJ credited per unit of SOC gained and charged per unit lost at the end
     # (`soc_correction_prices`); None: the DP finds them (`dp.solve_dp`).
     soc_prices: tuple[float, float] | None = None
+    # CS: the end SOC's band, no penalty within this of the start; None: cs_soc_tol (the DP
+    # widens it to cs_fallback_tol where no run can end within cs_soc_tol, `dp.solve_dp`)
+    band_tol: float | None = None
 
     @property
     def objective(self) -> str:
@@ -194,7 +203,7 @@ class Problem:
         soc = np.asarray(soc, dtype=np.float64)
         if not self.charge_sustaining:
             return np.zeros_like(soc)
-        tol = self.settings.cs_soc_tol
+        tol = self.settings.cs_soc_tol if self.band_tol is None else self.band_tol
         outside = np.maximum(self.init_soc - tol - soc, 0.0) + np.maximum(soc - self.init_soc - tol,
                                                                           0.0)
         kj_per_soc = self.vehicle.kernel.ess_max_kwh * 3600.0 * self.settings.terminal_kj_per_kj
