@@ -15,7 +15,9 @@ bit of them (a weight within ~1e-30 of 0 could take another last bit: the equali
 measured, not guaranteed). Measured side by side (scripts/bench_subnormals.py, scripts/results/
 bench_subnormals.txt, on one Intel machine): the same final weights to the bit on
 experiment=cs (Prius s0-2), experiment=trip and the paper's defaults (s0), in 0.92-0.96 x the
-training time. Both sides run the same kernels, so the argument holds on any CPU. The
+training time. Both sides run the same kernels, so the argument holds on any CPU. The speed-up
+is the Intel machine's: an AMD EPYC handles subnormal operands at full speed (the same lerp_
+2.8 us IEEE, 3.1 us flushed; training 1.004 x, the weights equal to the bit). The
 mode is the calling thread's (the learner runs on one, train.torch_threads = 1) and is restored
 on leaving, so the simulator and the scoring around the update keep IEEE arithmetic. With
 train.torch_threads > 1, torch's worker threads keep IEEE arithmetic (correct, less fast).
