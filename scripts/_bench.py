@@ -5,6 +5,7 @@ back from a run trained by an earlier call."""
 from __future__ import annotations
 
 import os
+import shutil
 import time
 from pathlib import Path
 
@@ -38,6 +39,11 @@ def train_timed(experiment: str, vehicle: str, seed: int, out: Path,
     from hev_rl.train import train
 
     run_dir = run_dir_of(out, vehicle, seed)
+    if run_dir.is_dir() and not (run_dir / "checkpoints" / "final.pt").is_file():
+        # A run an earlier call was cut short in: it has no final checkpoint to score, and its
+        # episodes would resume on another call's RNG stream; train it again from the start.
+        print(f"{run_dir}: unfinished (no final checkpoint), trained again", flush=True)
+        shutil.rmtree(run_dir)
     cfg = compose("train", [*preset(experiment), f"vehicle={vehicle}", f"seed={seed}",
                             "train.progress=false", f"run_dir={run_dir}", *overrides])
     began, began_cpu = time.perf_counter(), time.process_time()
