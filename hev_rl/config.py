@@ -12,56 +12,25 @@ from __future__ import annotations
 
 import functools
 import json
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from hev_rl.conf_files import (  # noqa: F401  (re-exported: the commands import them from here)
+    conf_dir,
+    cycle_names,
+    group_options,
+    load_cycle_config,
+    load_group_config,
+    vehicle_names,
+)
 from hev_rl.errors import HevRlError, closest
 
 _VEHICLE_KEYS = ("name", "db_id", "file")
 # The paper's transfer-test cycles (the training cycle is WLTP-C3).
 PAPER_TRANSFER_CYCLES = ("udds", "hwfet", "nedc", "us06")
-
-
-def conf_dir() -> Path:
-    """The project's `conf/` folder (next to the package), or $HEV_RL_CONF."""
-    env = os.environ.get("HEV_RL_CONF")
-    path = Path(env) if env else Path(__file__).resolve().parent.parent / "conf"
-    if not path.is_dir():
-        raise HevRlError(f"config folder {path} not found; set HEV_RL_CONF to the conf/ folder")
-    return path
-
-
-def group_options(group: str) -> list[str]:
-    """The config files of a group, e.g. group_options('vehicle') -> ['cmax', 'i3', ...]."""
-    folder = conf_dir() / group
-    return sorted(p.stem for p in folder.glob("*.yaml"))
-
-
-def vehicle_names() -> list[str]:
-    """Vehicle configs a user names directly (`file` is selected by giving a file's path)."""
-    return [n for n in group_options("vehicle") if n != "file"]
-
-
-def cycle_names() -> list[str]:
-    """Cycle configs a user names directly (`custom` and `fastsim` are selected implicitly)."""
-    return [n for n in group_options("cycle") if n not in ("custom", "fastsim")]
-
-
-def load_group_config(group: str, name: str) -> DictConfig:
-    options = group_options(group)
-    if name not in options:
-        raise HevRlError(
-            f"unknown {group} {name!r}{closest(name, options)}; allowed: {', '.join(options)}"
-        )
-    return OmegaConf.load(conf_dir() / group / f"{name}.yaml")
-
-
-def load_cycle_config(name: str) -> DictConfig:
-    return load_group_config("cycle", name)
 
 
 def _split(override: str) -> tuple[str, str]:

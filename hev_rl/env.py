@@ -26,7 +26,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from hev_rl.errors import HevRlError
 from hev_rl.reward import (
-    battery_covers_trip,
     make_reward,
     resolve_equivalence_factor,
     reward_type,
@@ -45,11 +44,9 @@ POLICIES = ("direct", "aecms_residual")
 SOC_OBSERVATIONS = ("window", "band", "trip")
 
 # Bounds of the paper's four features (SOC, cycle speed, cycle acceleration, achieved speed),
-# of the optional engine and motor outputs, of each previewed cycle speed, of the cycle power
-# demand and of the shield's hold.
+# of the optional engine and motor outputs, of the cycle power demand and of the shield's hold.
 _PAPER_BOUNDS = ([-1.0, 0.0, -10.0, 0.0], [2.0, 5.0, 10.0, 5.0])
 _POWERTRAIN_BOUNDS = ([0.0, -2.0], [2.0, 2.0])
-_PREVIEW_BOUNDS = (0.0, 5.0)
 _DEMAND_BOUNDS = (-5.0, 5.0)
 _SHIELD_BOUNDS = (0.0, 1.0)
 _TRIP_BOUNDS = (0.0, 1.0)
@@ -66,42 +63,34 @@ class ObservationSpec:
     """Which features the observation holds, from the env config (checked)."""
 
     powertrain: bool = False   # engine and motor output
-    preview_s: int = 0         # cycle speeds after the next sample
     soc: str = "window"        # SOC over the vehicle's window, or over a band around the target
     soc_band_halfwidth: float = 0.05
     demand: bool = False       # the cycle power of the step about to be taken
     shield: bool = False       # the shield's hold: share of min_fc_time_on still to run
     trip: bool = False         # the share of the trip's distance still ahead
-    trip_range: bool = False   # whether the battery covers the trip (1) or not (0)
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> ObservationSpec:
-        for key in ("observe_powertrain", "observe_demand", "observe_shield", "observe_trip",
-                    "observe_trip_range"):
+        for key in ("observe_powertrain", "observe_demand", "observe_shield", "observe_trip"):
             if not isinstance(cfg[key], bool):
                 raise HevRlError(f"env.{key}={cfg[key]!r}: allowed true, false")
-        preview = cfg["preview_s"]
-        if isinstance(preview, bool) or not isinstance(preview, int) or preview < 0:
-            raise HevRlError(f"env.preview_s={preview!r}: must be an integer >= 0 (samples ahead)")
         if cfg["soc_observation"] not in SOC_OBSERVATIONS:
             raise HevRlError(f"env.soc_observation={cfg['soc_observation']!r}: allowed "
                              f"{', '.join(SOC_OBSERVATIONS)}")
         halfwidth = cfg["soc_band_halfwidth"]
         if isinstance(halfwidth, bool) or not isinstance(halfwidth, (int, float)) or not 0 < halfwidth <= 1:
             raise HevRlError(f"env.soc_band_halfwidth={halfwidth!r}: must be a number in (0, 1]")
-        return cls(cfg["observe_powertrain"], preview, cfg["soc_observation"], float(halfwidth),
-                   cfg["observe_demand"], cfg["observe_shield"], cfg["observe_trip"],
-                   cfg["observe_trip_range"])
+        return cls(cfg["observe_powertrain"], cfg["soc_observation"], float(halfwidth),
+                   cfg["observe_demand"], cfg["observe_shield"], cfg["observe_trip"])
 
     @property
     def demand_index(self) -> int | None:
         """Where the demand feature is in the observation (None: not observed)."""
-        return 4 + 2 * self.powertrain + self.preview_s if self.demand else None
+        return 4 + 2 * self.powertrain if self.demand else None
 
     @property
     def dim(self) -> int:
-        return (4 + 2 * self.powertrain + self.preview_s + self.demand + self.shield + self.trip
-                + self.trip_range)
+        return 4 + 2 * self.powertrain + self.demand + self.shield + self.trip
 
     def space(self) -> spaces.Box:
         low, high = list(_PAPER_BOUNDS[0]), list(_PAPER_BOUNDS[1])
@@ -110,10 +99,8 @@ class ObservationSpec:
         if self.powertrain:
             low += _POWERTRAIN_BOUNDS[0]
             high += _POWERTRAIN_BOUNDS[1]
-        low += [_PREVIEW_BOUNDS[0]] * self.preview_s
-        high += [_PREVIEW_BOUNDS[1]] * self.preview_s
         for wanted, (lo, hi) in ((self.demand, _DEMAND_BOUNDS), (self.shield, _SHIELD_BOUNDS),
-                                 (self.trip, _TRIP_BOUNDS), (self.trip_range, _TRIP_BOUNDS)):
+                                 (self.trip, _TRIP_BOUNDS)):
             if wanted:
                 low.append(lo)
                 high.append(hi)
@@ -284,9 +271,6 @@ class _Runs:
         if self.obs.soc == "trip" and not self.reward.trip:
             raise HevRlError("env.soc_observation=trip is the SOC around the trip reference: it "
                              "needs reward.soc_ref=trip")
-        if self.obs.trip_range and not self.reward.trip:
-            raise HevRlError("env.observe_trip_range=true says whether the battery covers the trip "
-                             "down to its end SOC: it needs reward.soc_ref=trip")
         self.cycle_sampler = cycle_sampler
         self.n_runs = n_runs
         self.init_soc = self._init_soc(cycle)
@@ -311,10 +295,6 @@ class _Runs:
         # Where each run's trip reference starts: its start SOC, or (training, with
         # train.trip_ref_spread) off it, so that the policy meets SOCs off the line.
         self.trip_ref_start = np.full(n_runs, np.nan)
-        # Whether the battery covers each run's trip (reward.trip_range_aware, observe_trip_range),
-        # judged once at the trip's start.
-        self.uses_range = self.reward.range_aware or self.obs.trip_range
-        self.trip_covered = np.zeros(n_runs, dtype=bool)
 
     @staticmethod
     def _engine_min_kw(veh: Vehicle, eff_share: object, action_map: str) -> float:
@@ -352,18 +332,6 @@ class _Runs:
         """Whether every run is on the same trace at the same sample (one floor pass serves all)."""
         first = self.cycles[0]
         return all(c is first for c in self.cycles) and bool(np.all(self.index == self.index[0]))
-
-    @property
-    def action_cap(self) -> tuple[int, float] | None:
-        """(i, factor): with the engine_kw map every u above factor x observation[i] gives the
-        same engine power (a_max x the step's demand, what `engine_kw_share` caps it at), read
-        from the demand feature (demand / (fc_max_kw + mc_max_kw)); None where the map or the
-        observation has no such cap (agent.tie_break_weight needs one)."""
-        index = self.obs.demand_index
-        if self.cfg["action_map"] != "engine_kw" or index is None:
-            return None
-        veh = self.veh
-        return index, float(self.cfg["a_max"]) * (veh.fc_max_kw + veh.mc_max_kw) / veh.fc_max_kw
 
     def _demand(self, cyc: Cycle) -> np.ndarray:
         """Cycle power per step (kW), if used: a property of the trace and the vehicle."""
@@ -410,20 +378,6 @@ class _Runs:
         self.traces[b] = np.empty((len(cyc), P.N_SIGNALS))
         P.initial_row(self.veh.kernel, soc, cyc.speed_mps[0], self.traces[b][0])
         self.index[b] = 0
-        self.trip_covered[b] = self._covers(b)
-
-    def _covers(self, b: int) -> bool:
-        """Whether the battery covers run b's trip from its start SOC (`battery_covers_trip`)."""
-        if not self.uses_range:
-            return False
-        cyc = self.cycles[b]
-        demand_kw = self.demand_kw[b]
-        if len(demand_kw) != len(cyc):  # not kept for this env's observation and action map
-            demand_kw = np.empty(len(cyc))
-            P.cycle_demand_kw(self.veh.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
-                              cyc.cos_slope, demand_kw)
-        return battery_covers_trip(self.veh, cyc.time_s, demand_kw,
-                                   float(self.traces[b][0][P.SOC]), self.reward.trip_end_soc)
 
     def observe(self, b: int) -> np.ndarray:
         cyc, i = self.cycles[b], int(self.index[b])
@@ -443,11 +397,6 @@ class _Runs:
             # say whether a hard acceleration can be met.
             features.append(row[P.FC_KW_OUT] / self.veh.fc_max_kw)
             features.append(row[P.MC_MECH_KW_OUT] / self.veh.mc_max_kw)
-        if self.obs.preview_s:
-            # Cycle speeds of the samples after the next one (the last sample repeated past the
-            # end): a route preview, as a navigation system would give it.
-            ahead = np.minimum(np.arange(nxt + 1, nxt + 1 + self.obs.preview_s), len(cyc) - 1)
-            features.extend(cyc.speed_mps[ahead] / self.cfg["speed_scale_mps"])
         if self.obs.demand:
             # The power the next step asks for decides the split (ECMS compares the engine's and
             # the battery's cost of exactly this); speed and acceleration give it only through
@@ -463,10 +412,6 @@ class _Runs:
             # How much trip is left decides how much battery may be spent now: on a trip longer
             # than the electric range, the optimum spreads the charge over the whole trip.
             features.append(1.0 - self.share_driven[b][i])
-        if self.obs.trip_range:
-            # The battery's charge is worth fuel only on a trip it does not cover: with
-            # reward.trip_range_aware the reward's price of charge turns on this.
-            features.append(float(self.trip_covered[b]))
         return np.array(features, dtype=np.float32)
 
     def shares(self, u: np.ndarray, runs: np.ndarray | None = None) -> np.ndarray:
@@ -525,14 +470,13 @@ class _Runs:
         return prev, rows, mps, dt
 
     def _reward_inputs(self, runs: np.ndarray) -> tuple[Any, Any, Any]:
-        """(soc_ref, covered, demand_kw) of the reward for the steps the runs `runs` take now."""
+        """(soc_ref, demand_kw) of the reward for the steps the runs `runs` take now."""
         soc_ref = None
         if self.reward.trip:  # the reference at each step's start, as the feedback reads it
             soc_ref = np.array([self.trip_reference(b, int(self.index[b]))
                                 for b in range(self.n_runs)])[runs]
-        covered = self.trip_covered[runs] if self.reward.range_aware else None
         demand = self._next_demand_kw()[runs] if self.reward.baseline_veh is not None else None
-        return soc_ref, covered, demand
+        return soc_ref, demand
 
     def equivalence(self, reward: Any = None) -> np.ndarray:
         """Each run's equivalent-fuel s for the step about to be taken (the reward's, or
@@ -540,8 +484,8 @@ class _Runs:
         reward = self.reward if reward is None else reward
         runs = np.arange(self.n_runs)
         prev = np.array([self.traces[b][self.index[b]] for b in runs])
-        soc_ref, covered, _ = self._reward_inputs(runs)
-        return reward.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], covered)
+        soc_ref, _ = self._reward_inputs(runs)
+        return reward.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH])
 
     def greedy_actions(self, candidates: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Per run, the candidate action of least equivalent fuel, (fuel + s x battery output)
@@ -581,13 +525,13 @@ class _Runs:
         runs = np.arange(n)
         share = self.shares(self.split_actions(u))
         prev, rows, mps, dt = self._advance(share, runs)
-        soc_ref, covered, step_kw = self._reward_inputs(runs)
+        soc_ref, step_kw = self._reward_inputs(runs)
         truncated = np.zeros(n, dtype=bool)
         for b in range(n):
             self.index[b] += 1
             self.traces[b][self.index[b]] = rows[b]
             truncated[b] = self.index[b] == len(self.cycles[b]) - 1
-        return self.reward(prev, rows, mps, dt, soc_ref, covered, step_kw), truncated, share
+        return self.reward(prev, rows, mps, dt, soc_ref, step_kw), truncated, share
 
     def state(self, b: int) -> dict[str, Any]:
         """What a checkpoint needs to continue run b mid-episode."""
@@ -603,7 +547,6 @@ class _Runs:
         self.share_driven[b] = self._share_driven(self.cycles[b])
         self.traces[b] = np.array(state["traces"])
         self.index[b] = int(state["index"])
-        self.trip_covered[b] = self._covers(b)
 
 
 class PowerSplitEnv(gym.Env):
@@ -630,11 +573,6 @@ class PowerSplitEnv(gym.Env):
     @property
     def current_cycle(self) -> Cycle:
         return self.runs.cycles[0]
-
-    @property
-    def action_cap(self) -> tuple[int, float] | None:
-        """See `_Runs.action_cap`."""
-        return self.runs.action_cap
 
     @property
     def traces(self) -> np.ndarray:

@@ -27,16 +27,6 @@ equivalent_fuel (conf/reward/equivalent_fuel.yaml): the cost ECMS minimises, wit
   depleting trip (hev_rl/optimal/ecms.py); with it the battery is spread over the whole trip
   instead of being emptied first. The caller passes the reference of each step's start.
 
-  trip_range_aware (soc_ref "trip" only): a trip whose estimated all-electric energy
-  (`trip_electric_kwh`, from the trace as a navigation system estimates it) the battery covers
-  from the run's start down to the trip's end SOC is priced with s0 = 0, the costate of a SOC
-  floor the trip never reaches: the battery's charge then replaces no fuel, and the engine runs
-  only where the motor cannot drive. Without it s0 prices charge as on a depleting trip, at
-  which an engine step of a fraction of a kW differs from the electric one by less than the
-  critic's error (the BMW i3 REx, 33 kWh, on 4 x WLTP-C3 from full: 10 such steps, 0.004 kWh of
-  fuel where DP burns none; docs/trips.md). Measured, off in experiment=trip: it fixes the i3
-  (always covered) and breaks the Volt (covered on some training trips, not others).
-
   soc_ref_kinetic (a share, 0 = off): the reference is lowered by that share of the vehicle's
   kinetic energy at the step's start, in SOC (`kinetic_soc`), the room the next stop's
   regeneration will fill: a sustaining policy then arrives at a stop from high speed below its
@@ -103,28 +93,6 @@ def electric_battery_kw(veh: Vehicle, demand_kw: np.ndarray) -> np.ndarray:
     return drive_kw + regen_kw + veh.aux_in_kw / veh.kernel.ess_eff_sqrt
 
 
-def trip_electric_kwh(veh: Vehicle, time_s: np.ndarray, demand_kw: np.ndarray) -> float:
-    """The battery energy (kWh) an all-electric drive of a trace would draw, estimated from its
-    cycle power per sample (`demand_kw`, what a navigation system estimates from the route): the
-    positive cycle power through the motor at its peak efficiency plus the aux load, out of the
-    battery at its one-way efficiency. Regeneration is left out, which raises the estimate by
-    more than taking the motor at its peak efficiency lowers it, so the estimate lies above what
-    the drive draws (the i3 on 4 x WLTP-C3: 15.7 kWh against 12.6 simulated; UDDS + HWFET
-    engine-off, tests/test_trip_range.py: 1.19-1.25 x): a trip it calls covered is covered."""
-    dt_s = np.diff(np.asarray(time_s, dtype=np.float64))
-    drive_kw = np.maximum(np.asarray(demand_kw, dtype=np.float64)[1:], 0.0)
-    return float(np.sum(electric_battery_kw(veh, drive_kw) * dt_s) / 3.6e3)
-
-
-def battery_covers_trip(veh: Vehicle, time_s: np.ndarray, demand_kw: np.ndarray,
-                        start_soc: float, end_soc: float) -> bool:
-    """Whether the charge between `start_soc` and the trip's end SOC covers the trip's estimated
-    all-electric energy (`trip_electric_kwh`): reward.trip_range_aware's test, made once per
-    trip at its start."""
-    budget_kwh = (float(start_soc) - float(end_soc)) * veh.ess_max_kwh
-    return bool(trip_electric_kwh(veh, time_s, demand_kw) <= budget_kwh)
-
-
 def reward_type(reward_cfg: Mapping[str, Any]) -> str:
     """The type of a reward config; configs written before `type` existed are the paper's."""
     kind = reward_cfg.get("type", "paper")
@@ -157,8 +125,6 @@ class Reward:
     trip_end_soc: float = float("nan")
     # soc_ref_kinetic's SOC per (m/s)^2 of the speed at the step's start (`kinetic_soc` at 1 m/s).
     kinetic_soc_per_mps2: float = 0.0
-    # trip_range_aware: s0 is 0 on a trip the battery covers (the caller says which).
-    range_aware: bool = False
     # electric_baseline: the vehicle whose electric drive prices each step's baseline (the
     # caller passes the steps' cycle power); None = off.
     baseline_veh: Vehicle | None = None
@@ -168,12 +134,10 @@ class Reward:
 
     def __call__(self, prev: np.ndarray, rows: np.ndarray, cycle_mps: np.ndarray,
                  dt_s: np.ndarray, soc_ref: np.ndarray | None = None,
-                 covered: np.ndarray | None = None,
                  demand_kw: np.ndarray | None = None,
                  s_offset: np.ndarray | float = 0.0) -> np.ndarray:
         """Rewards of the steps from rows `prev` to rows `rows` (B, N_SIGNALS); `soc_ref` (B,)
-        is the trip reference at each step's start (soc_ref "trip" only), `covered` (B,) whether
-        the battery covers each step's trip (trip_range_aware only), `demand_kw` (B,) each
+        is the trip reference at each step's start (soc_ref "trip" only), `demand_kw` (B,) each
         step's cycle power (electric_baseline only), `s_offset` a shift of the equivalent-fuel
         reward's s (the residual policy's correction, hev_rl/optimal/aecms.py; 0: the reward)."""
         c = self.coeffs
@@ -183,7 +147,7 @@ class Reward:
             drawn_kw = rows[:, P.FC_KW_IN] + rows[:, P.ESS_KW_OUT]
             low_soc = (c["soc_ref"] - rows[:, P.SOC]) > c["beta"]
             return -c["a1"] * drawn_kw * dt_s - c["a3"] * low_soc - penalty
-        s = self.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], covered) + s_offset
+        s = self.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH]) + s_offset
         equivalent_kw = rows[:, P.FC_KW_IN] + s * rows[:, P.ESS_KW_OUT]
         if self.baseline_veh is not None:
             if demand_kw is None:
@@ -195,12 +159,10 @@ class Reward:
         return -c["a1"] * equivalent_kw * dt_s - penalty
 
     def equivalence(self, soc: np.ndarray, soc_ref: np.ndarray | None = None,
-                    speed_mps: np.ndarray | float = 0.0,
-                    covered: np.ndarray | bool | None = None) -> np.ndarray:
+                    speed_mps: np.ndarray | float = 0.0) -> np.ndarray:
         """The equivalent-fuel reward's s at a SOC (kW fuel per kW battery output); `soc_ref`
         is the trip reference there (soc_ref "trip", which needs it), `speed_mps` the speed
-        there (soc_ref_kinetic lowers the reference by a share of its kinetic energy),
-        `covered` whether the battery covers the trip (trip_range_aware, which needs it)."""
+        there (soc_ref_kinetic lowers the reference by a share of its kinetic energy)."""
         c = self.coeffs
         if self.trip:
             if soc_ref is None:
@@ -211,11 +173,6 @@ class Reward:
         if self.kinetic_soc_per_mps2:
             ref = ref - self.kinetic_soc_per_mps2 * np.square(speed_mps)
         s0 = c["equivalence_factor"] * c["equivalence_factor_scale"]
-        if self.range_aware:
-            if covered is None:
-                raise HevRlError("reward.trip_range_aware needs whether the battery covers "
-                                 "each step's trip")
-            s0 = np.where(covered, 0.0, s0)
         return s0 + c["soc_feedback"] * (ref - soc) / self.soc_window
 
 
@@ -265,13 +222,6 @@ def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: floa
     if not 0.0 <= kinetic <= 1.0:
         raise HevRlError(f"reward.soc_ref_kinetic={kinetic}: allowed a share of the kinetic "
                          "energy in [0, 1] (0 = off)")
-    range_aware = reward_cfg.get("trip_range_aware", False) if kind == "equivalent_fuel" \
-        else False
-    if not isinstance(range_aware, bool):
-        raise HevRlError(f"reward.trip_range_aware={range_aware!r}: allowed true, false")
-    if range_aware and not trip:
-        raise HevRlError("reward.trip_range_aware=true: prices a trip the battery covers, needs "
-                         "reward.soc_ref=trip")
     baseline = reward_cfg.get("electric_baseline", False) if kind == "equivalent_fuel" \
         else False
     if not isinstance(baseline, bool):
@@ -282,7 +232,7 @@ def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: floa
         raise HevRlError(f"reward.electric_baseline_price={price!r}: allowed "
                          f"{', '.join(BASELINE_PRICES)}")
     return Reward(kind, coeffs, max(veh.max_soc - veh.min_soc, 1e-9), trip, end_soc,
-                  float(kinetic_soc(veh, 1.0, kinetic)), range_aware, veh if baseline else None,
+                  float(kinetic_soc(veh, 1.0, kinetic)), veh if baseline else None,
                   price == "s0")
 
 

@@ -28,7 +28,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from hev_rl import runs
-from hev_rl.agent.ddpg import DDPG, TIE_BREAK_NEEDS_CAP
+from hev_rl.agent.ddpg import DDPG
 from hev_rl.agent.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 from hev_rl.agent.nstep import NStepReturns
 from hev_rl.agent.replay import PrioritizedReplayBuffer, ReplayBuffer
@@ -121,7 +121,7 @@ def check_train_config(cfg: DictConfig) -> None:
     if a.grad_clip is not None:
         positive("agent.grad_clip", a.grad_clip)
     for key in ("batch_size", "buffer_size", "updates_per_step", "mc_samples",
-                "actor_smoothing_samples", "n_step"):
+                "n_step"):
         positive(f"agent.{key}", a[key], integer=True)
     for key in ("actor_lr", "critic_lr", "reward_scale"):
         positive(f"agent.{key}", a[key])
@@ -142,9 +142,6 @@ def check_train_config(cfg: DictConfig) -> None:
         # 0 is a one-step (bandit) critic: right when the reward already prices the future
         # (the equivalent-fuel reward's battery term).
         raise HevRlError(f"agent.gamma={a.gamma}: must be in [0, 1]")
-    tie = a.get("tie_break_weight", 0.0)
-    if isinstance(tie, bool) or not isinstance(tie, (int, float)) or tie < 0:
-        raise HevRlError(f"agent.tie_break_weight={tie!r}: must be a number >= 0 (0 = off)")
     if (cfg.reward.get("electric_baseline", False) and a.gamma != 0
             and cfg.reward.get("electric_baseline_price", "step") == "step"):
         raise HevRlError(f"reward.electric_baseline=true needs agent.gamma=0 (not {a.gamma}), "
@@ -158,22 +155,11 @@ def check_train_config(cfg: DictConfig) -> None:
         raise HevRlError(f"agent.noise.sigma={a.noise.sigma}: must be >= 0")
     if not 0 <= a.noise.epsilon <= 1:
         raise HevRlError(f"agent.noise.epsilon={a.noise.epsilon}: must be in [0, 1]")
-    if not (isinstance(a.actor_search_points, int) and a.actor_search_points >= 0
-            and a.actor_search_points != 1):
-        raise HevRlError(f"agent.actor_search_points={a.actor_search_points!r}: must be 0 (off) "
-                         "or an integer >= 2")
     switch = a.get("switch_action")
     if switch is not None and not (isinstance(switch, (int, float)) and not isinstance(switch, bool)
                                    and -1 <= switch <= 1):
         raise HevRlError(f"agent.switch_action={switch!r}: must be null (off) or an action in "
                          "[-1, 1] (-1: engine off)")
-    if a.actor_smoothing_sigma < 0:
-        raise HevRlError(f"agent.actor_smoothing_sigma={a.actor_smoothing_sigma}: must be >= 0 "
-                         "(0: off)")
-    decay = a.get("actor_smoothing_decay_until")
-    if decay is not None and not (isinstance(decay, (int, float)) and 0 < decay <= 1):
-        raise HevRlError(f"agent.actor_smoothing_decay_until={decay!r}: must be null (a constant "
-                         "spread) or a share of training in (0, 1]")
     if not 0 <= t.init_soc_spread <= 1:
         raise HevRlError(f"train.init_soc_spread={t.init_soc_spread}: must be in [0, 1]")
     if not 0 <= t.get("trip_ref_spread", 0.0) <= 1:
@@ -254,9 +240,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     torch.manual_seed(int(cfg.seed))
     buffer_seed, noise_seed, env_seed, start_seed = np.random.SeedSequence(int(cfg.seed)).spawn(4)
     obs_dim = env.observation_space.shape[0]
-    if cfg.agent.tie_break_weight and env.action_cap is None:
-        raise HevRlError(TIE_BREAK_NEEDS_CAP)
-    agent = DDPG(obs_dim, ACT_DIM, cfg.agent, action_cap=env.action_cap)
+    agent = DDPG(obs_dim, ACT_DIM, cfg.agent)
     buffer = make_buffer(cfg.agent, obs_dim, buffer_seed)
     noise_rng = np.random.default_rng(noise_seed)
     noise = make_noise(cfg.agent, noise_rng)
@@ -337,7 +321,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
                             + loop.step * steps_per_episode / episode_steps) / planned_steps
                 for _ in range(updates_per_step):
                     batch = buffer.sample(batch_size, progress=progress)
-                    out = agent.update(batch, progress)
+                    out = agent.update(batch)
                     buffer.update_priorities(batch.index, out["td_error"])
                     board.update(agent, out, batch, buffer, progress)
             bar.update(1)

@@ -21,9 +21,8 @@ from pathlib import Path
 
 VARIANTS: dict[str, list[str]] = {
     "base": [],
-    # actor smoothing at 0.3 falling linearly to 0 at 70 % of training (the last three of ten
-    # episodes plain): constant 0.3 fixed C-MAX/Sonata NEDC but cost the Prius's.
-    "sm3d7": ["agent.actor_smoothing_sigma=0.3", "agent.actor_smoothing_decay_until=0.7"],
+    # (sm3d7, the actor smoothing annealed to 0 at 70 % of training, was measured here; the
+    # option is gone: docs/tried.md)
 }
 CYCLES = ("wltp_c3", "udds", "hwfet", "nedc", "us06")
 BOUND_TRAIN, BOUND_OTHER, SOC_TOL, MISS_SLACK = 1.03, 1.05, 0.02, 0.1

@@ -24,7 +24,6 @@ import pandas as pd
 AUGMENT = ["train.cycle_augment.enabled=true", "train.cycle_augment.speed_scale_max=1.4"]
 AUGMENT_16 = ["train.cycle_augment.enabled=true", "train.cycle_augment.speed_scale_max=1.6"]
 POWERTRAIN = ["env.observe_powertrain=true"]
-PREVIEW = ["env.preview_s=5"]
 # Every set-up before the shield existed was measured with the paper's raw action.
 _UNSHIELDED = {
     "paper": [],
@@ -34,8 +33,8 @@ _UNSHIELDED = {
     "a2_1000_scaled_powertrain": ["reward.a2=1000", *AUGMENT, *POWERTRAIN],
     "a2_1000_scaled16": ["reward.a2=1000", *AUGMENT_16],
     "a2_1000_scaled16_powertrain": ["reward.a2=1000", *AUGMENT_16, *POWERTRAIN],
-    "a2_1000_scaled_preview": ["reward.a2=1000", *AUGMENT, *PREVIEW],
-    "a2_1000_scaled_powertrain_preview": ["reward.a2=1000", *AUGMENT, *POWERTRAIN, *PREVIEW],
+    # (a2_1000_scaled_preview and a2_1000_scaled_powertrain_preview, with the next 5 s of cycle
+    # speed in the state, were measured here; env.preview_s is gone: docs/tried.md)
     "a2_1000_graded_scaled": ["reward.a2=1000", "reward.a2_per_mps=1000", *AUGMENT],
     "graded_scaled": ["reward.a2_per_mps=1000", *AUGMENT],
     "a2_1000_compressed": ["reward.a2=1000", "train.cycle_augment.enabled=true",

@@ -125,9 +125,6 @@ def _assert_float32_close(ours: torch.Tensor | np.ndarray, reference: torch.Tens
     ["gamma=0.0", "critic_dropout_input=false", "action_prior_weight=0"],
     [],  # the paper's: dropout on the inputs too, the prior toward engine-off, gamma 0.95
     ["target_dropout=true", "grad_clip=0.05"],
-    # experiment=trip's: the tie-breaker above the cap read from feature 2 (half the batch's
-    # actions lie above it)
-    ["gamma=0.0", "critic_dropout_input=false", "action_prior_weight=0", "tie_break_weight=0.5"],
 ])
 def test_explicit_gradients_are_autograds_up_to_float32_rounding(agent_cfg, overrides):
     """The update's hand-written backward (hev_rl/agent/networks.py) against autograd on the
@@ -139,13 +136,13 @@ def test_explicit_gradients_are_autograds_up_to_float32_rounding(agent_cfg, over
     summation order is the BLAS kernel's choice, and it differs between CPUs (on an AMD EPYC
     the critic's weight gradients differ in the last bits, 5e-8 of their size; on the Intel
     machines before, not at all). A flipped sign, a dropped term (the importance weights, the
-    prior, the tie-breaker, a dropout mask, tanh's derivative) moves them by far more (the
+    prior, a dropout mask, tanh's derivative) moves them by far more (the
     mutants in scripts/mutants.py)."""
     from omegaconf import OmegaConf
     cfg = OmegaConf.merge(agent_cfg, OmegaConf.from_dotlist(overrides))
     torch.manual_seed(7)
-    explicit = DDPG(4, 1, cfg, explicit_gradients=True, action_cap=(2, 0.1))
-    reference = DDPG(4, 1, cfg, explicit_gradients=False, action_cap=(2, 0.1))
+    explicit = DDPG(4, 1, cfg, explicit_gradients=True)
+    reference = DDPG(4, 1, cfg, explicit_gradients=False)
     assert explicit.explicit_gradients and not reference.explicit_gradients
     grads = {"explicit": _record_gradients(explicit), "autograd": _record_gradients(reference)}
     rng = np.random.default_rng(7)

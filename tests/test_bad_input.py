@@ -48,7 +48,6 @@ def assert_refused(args: list[str], message: str, cwd: Path) -> None:
     (["train", "env.speed_scale_mps=0"], "env.speed_scale_mps=0: must be > 0"),
     (["train", "agent.noise.type=foo"], "agent.noise.type='foo': allowed gaussian, ou"),
     (["train", "env.shield=foo"], "env.shield='foo': allowed none, fill, hold"),
-    (["train", "agent.tie_break_weight=1.0"], "agent.tie_break_weight > 0 pulls an action down"),
     (["train", "reward=equivalent_fuel", "reward.electric_baseline=true"],
      "reward.electric_baseline=true needs agent.gamma=0 (not 0.95)"),
     (["train", "experiment=nope"], "Could not find 'experiment/nope'; allowed: cs"),

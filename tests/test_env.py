@@ -104,22 +104,6 @@ def test_observe_powertrain_adds_engine_and_motor_outputs_and_passes_the_checker
         PowerSplitEnv("prius", "udds", env_cfg={"observe_powertrain": "yes"})
 
 
-def test_preview_adds_the_cycle_speeds_ahead_repeating_the_last_sample():
-    env = PowerSplitEnv("volt", "udds", env_cfg={"preview_s": 3, "observe_powertrain": True})
-    assert env.observation_space.shape == (9,)
-    obs, _ = env.reset(seed=0)
-    cyc = env.current_cycle
-    np.testing.assert_allclose(obs[6:], cyc.speed_mps[2:5] / 40.0, rtol=1e-6)
-    steps = len(cyc) - 3     # the next sample is the last but one: the preview runs past the end
-    for _ in range(steps):
-        obs, *_ = env.step(np.array([-1.0]))
-    np.testing.assert_allclose(obs[6:], [cyc.speed_mps[-1] / 40.0] * 3, rtol=1e-6)
-    check_env(PowerSplitEnv("prius", "udds", env_cfg={"preview_s": 5}), skip_render_check=True)
-    for bad in (-1, 1.5, True):
-        with pytest.raises(HevRlError, match="preview_s"):
-            PowerSplitEnv("prius", "udds", env_cfg={"preview_s": bad})
-
-
 def test_vector_env_steps_runs_like_single_envs_and_autoresets():
     actions = np.random.default_rng(0).uniform(-1, 1, (3, 800))
     vec = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point",

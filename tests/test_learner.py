@@ -20,7 +20,6 @@ from hev_rl.agent.ddpg import DDPG
 from hev_rl.agent.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 from hev_rl.agent.replay import Batch, PrioritizedReplayBuffer
 from hev_rl.config import compose
-from hev_rl.errors import HevRlError
 
 OBS_DIM = 3
 
@@ -190,34 +189,6 @@ def test_the_actor_climbs_the_critic_to_its_maximum():
     assert before > 0.2 and after < 0.25 * before
 
 
-def test_with_actor_twin_min_the_actor_climbs_the_lower_of_the_twin_critics():
-    """Critic 1 peaks at u = 0.5, critic 2 at u = -0.5 (Q = -(u - peak)^2): their lower
-    envelope min(Q1, Q2) is critic 1's curve for u < 0 and critic 2's for u > 0, so it peaks
-    where they cross, at u = 0. The plain actor goes to critic 1's peak, SAC's objective to the
-    crossing."""
-    ends = {}
-    for twin_min in (False, True):
-        torch.manual_seed(4)
-        cfg = tiny_cfg("agent.actor_lr=0.01", "agent.action_prior_weight=0",
-                       "agent.twin_critics=true", f"agent.actor_twin_min={str(twin_min).lower()}")
-        agent = DDPG(OBS_DIM, 1, cfg, explicit_gradients=False)
-        for critic, peak in zip(agent.critics, (0.5, -0.5), strict=True):
-            params = list(critic.parameters())
-            critic.forward = (lambda c, ps: lambda obs, action: -(action[:, 0] - c) ** 2
-                              + 0.0 * sum(p.sum() for p in ps))(peak, params)
-        batch = make_batch(np.random.default_rng(4), 64)
-        for _ in range(300):
-            agent.update(batch)
-        ends[twin_min] = agent.act(batch.obs)[:, 0]
-    assert np.all(np.abs(ends[False] - 0.5) < 0.08), ends[False]
-    assert np.all(np.abs(ends[True]) < 0.08), ends[True]
-
-
-def test_actor_twin_min_needs_twin_critics():
-    with pytest.raises(HevRlError, match="needs agent.twin_critics=true"):
-        DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_twin_min=true"))
-
-
 def test_action_prior_pulls_the_actor_where_the_critic_is_flat():
     for weight, moves in ((0.0, False), (0.5, True)):
         torch.manual_seed(3)
@@ -235,62 +206,6 @@ def test_action_prior_pulls_the_actor_where_the_critic_is_flat():
             assert np.mean(after) < np.mean(before) - 0.3 and np.all(after < before)
         else:
             np.testing.assert_array_equal(after, before)
-
-
-def test_actor_smoothing_carries_the_actor_across_a_jump_in_q():
-    """A critic shaped like this problem's at low demand: engine off (u <= 0) is best (Q = 1),
-    just above 0 an idling engine is worst, and a local maximum at u = 0.5 (the engine carrying
-    the demand, Q = 0.5). The plain gradient keeps an engine-on actor at the local maximum; the
-    smoothed objective E[Q(s, clip(pi(s) + eps))] slopes toward engine off and takes it there."""
-    for sigma, crosses in ((0.0, False), (0.5, True)):
-        torch.manual_seed(5)
-        agent = DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_lr=0.01", "agent.action_prior_weight=0",
-                                          f"agent.actor_smoothing_sigma={sigma}",
-                                          "agent.actor_smoothing_samples=8"),
-                     explicit_gradients=False)  # a replaced forward (sigma 0 would be explicit)
-        params = list(agent.critic.parameters())
-
-        def q(obs, a, params=params):
-            u = a[:, 0]
-            return (torch.sigmoid(-u / 0.02) + 0.5 * torch.exp(-((u - 0.5) / 0.1) ** 2)
-                    + 0.0 * sum(p.sum() for p in params))
-
-        agent.critic.forward = q
-        batch = make_batch(np.random.default_rng(5), 32)
-        with torch.no_grad():  # every state starts engine-on, near the local maximum
-            agent.actor.layers[-1].weight.mul_(0.1)
-            agent.actor.layers[-1].bias.fill_(0.6)
-        before = agent.act(batch.obs)[:, 0]
-        assert np.all(before > 0.2)
-        for _ in range(150):
-            agent.update(batch)
-        after = agent.act(batch.obs)[:, 0]
-        if crosses:
-            assert np.all(after < 0.0)
-        else:
-            assert np.all(np.abs(after - 0.5) < 0.15)
-
-
-def test_annealed_smoothing_falls_linearly_and_then_is_the_plain_update():
-    """actor_smoothing_decay_until=0.5: the spread falls from sigma to 0 at half of training;
-    past that an update is the unsmoothed agent's to the bit (same weights, same draws)."""
-    smooth = DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_smoothing_sigma=0.3",
-                                       "agent.actor_smoothing_decay_until=0.5"))
-    assert [smooth.smoothing_sigma_at(p) for p in (0.0, 0.25, 0.5, 0.9)] == pytest.approx(
-        [0.3, 0.15, 0.0, 0.0])
-    constant = DDPG(OBS_DIM, 1, tiny_cfg("agent.actor_smoothing_sigma=0.3"))
-    assert constant.smoothing_sigma_at(0.9) == 0.3
-    agents = []
-    for sigma, progress in ((0.3, 0.2), (0.0, 0.2), (0.3, 0.6), (0.0, 0.6)):
-        torch.manual_seed(6)
-        agent = DDPG(OBS_DIM, 1, tiny_cfg(f"agent.actor_smoothing_sigma={sigma}",
-                                          "agent.actor_smoothing_decay_until=0.5"))
-        batch = make_batch(np.random.default_rng(6), 16)
-        for _ in range(3):
-            agent.update(batch, progress)
-        agents.append(agent.actor_opt.flat.clone())
-    assert not torch.equal(agents[0], agents[1])  # still smoothing at 20 % of training
-    assert torch.equal(agents[2], agents[3])      # past 50 %: the plain update
 
 
 def test_the_full_agent_solves_a_one_state_bandit():

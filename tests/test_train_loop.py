@@ -79,8 +79,8 @@ def test_loop_stores_truncation_unterminated_and_hands_every_td_error_to_the_buf
         stored.append((float(terminated), np.array(next_obs)))
         return real_add(self, obs, action, reward, next_obs, terminated)
 
-    def update(self, batch, progress=0.0):
-        out = real_update(self, batch, progress)
+    def update(self, batch):
+        out = real_update(self, batch)
         updates.append((batch.index.copy(), out["td_error"].copy()))
         return out
 

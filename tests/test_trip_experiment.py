@@ -88,10 +88,9 @@ def test_the_trip_soc_observation_is_the_soc_around_the_falling_reference():
 
 def test_the_trip_reward_by_hand():
     """Each step's reward is -(fuel + s x (battery - its electric estimate)) dt with s from the
-    SOC and the trip reference at the step's start (s0 on every trip: the price of a trip the
-    battery covers, reward.trip_range_aware, is tests/test_trip_range.py's; the baseline,
-    reward.electric_baseline, tests/test_electric_baseline.py's)."""
-    cfg = _trip_cfg("reward.trip_range_aware=false")
+    SOC and the trip reference at the step's start (the baseline, reward.electric_baseline, is
+    tests/test_electric_baseline.py's)."""
+    cfg = _trip_cfg()
     env = _env(cfg)
     veh = env.vehicle
     distance_m = _distance_m(TRIP)
@@ -127,8 +126,7 @@ def test_an_offset_reference_starts_off_the_soc_in_reward_and_observation_alike(
 
     # The baseline off: the reward by hand is -(fuel + s x battery) dt (with the baseline:
     # test_the_trip_reward_by_hand).
-    cfg = _trip_cfg("train.trip_ref_spread=0.1", "reward.trip_range_aware=false",
-                    "reward.electric_baseline=false")
+    cfg = _trip_cfg("train.trip_ref_spread=0.1", "reward.electric_baseline=false")
     env = _env(cfg)
     veh, c = env.vehicle, cfg.reward
     end_soc = veh.min_soc + c.trip_end_soc_margin

@@ -9,20 +9,9 @@ critic_dropout_input: true
 # The target critic with MC dropout on, as the fitted critic learns (false: its mean estimate, so
 # the two sides of the TD error are different estimators).
 target_dropout: false
-# Two critics, the TD target from the smaller target estimate (TD3's clipped double Q).
+# Two critics, the TD target from the smaller target estimate (TD3's clipped double Q): the
+# knob for a long-horizon critic (gamma > 0) whose estimate runs high; off in every preset.
 twin_critics: false
-actor_twin_min: false     # with twin_critics: the actor climbs min(Q1, Q2), as SAC's does
-# K > 0: the actor regresses onto the best of K evenly spaced actions in [-1, 1] and its own, as
-# the critic scores them, instead of following the critic's gradient (see hev_rl/agent/ddpg.py).
-actor_search_points: 0
-# > 0: the actor climbs the critic averaged over N(0, sigma^2) noise on its action, with this many
-# draws per state (SAC's reparametrised objective at a fixed spread; see hev_rl/agent/ddpg.py).
-actor_smoothing_sigma: 0.0
-actor_smoothing_samples: 4
-# null: the spread stays actor_smoothing_sigma; a share of training in (0, 1]: it falls linearly
-# to 0 there (a wide spread early, to cross the engine on/off jump; none at the end, so that the
-# final policy is fitted to Q itself rather than to its average over a spread).
-actor_smoothing_decay_until: null
 # A number in [-1, 1], or null (off): the policy takes this action wherever the critic's mean
 # estimate rates it above the actor's, in training and in evaluation (with env.action_map
 # engine_kw, -1 is engine off: the one on/off decision the actor's gradient cannot cross).
@@ -53,12 +42,6 @@ grad_clip: null           # max gradient norm, or null
 # engine on at a sliver of load (10-20 % efficiency). 0 is plain DDPG.
 action_prior_weight: 0.05
 action_prior: -1.0
-# A tie-breaker among actions the env applies alike: with env.action_map engine_kw every u above
-# demand / fc_max_kw gives the same engine power (capped at the step's demand), so Q is flat in u
-# there and the actor gets no gradient; this pulls such a u down to that cap (weight x the squared
-# excess; 0 at or below the cap, so it moves no action that changes what the engine gives). From
-# the cap, Q's own slope decides. Needs env.observe_demand (the cap is read from it). 0 = off.
-tie_break_weight: 0.0
 noise:
   type: gaussian          # gaussian | ou (Ornstein-Uhlenbeck)
   sigma: 0.3              # wide enough that the critic sees what running the engine costs

@@ -30,10 +30,6 @@ accel_scale_mps2: 3.0
 # features. Their ramp limits make what they can give next step depend on what they give now,
 # which the paper's state does not show; off by default (the paper's state).
 observe_powertrain: false
-# Add the cycle speeds of this many samples after the next one (a route preview). The ramp
-# limits mean that a hard acceleration is met only if the engine starts ahead of it; 0 is the
-# paper's state.
-preview_s: 0
 # SOC feature: "window" maps the vehicle's SOC window to [0, 1] (the paper); "band" gives
 # (soc - target) / soc_band_halfwidth around the charge-sustaining target (the "cs" start),
 # where a sustaining run spends its time (over the window it would move in 0-0.08); "trip" gives
@@ -51,11 +47,6 @@ observe_shield: false
 # longer than the electric range, how much battery may be spent now depends on how much trip is
 # left. Off by default (the paper's state); conf/experiment/trip.yaml turns it on.
 observe_trip: false
-# Whether the battery covers the trip: 1 where the trip's all-electric energy, estimated from the
-# trace (hev_rl.reward.trip_electric_kwh), fits in the charge between the start and the trip's
-# end SOC (reward.soc_ref=trip), else 0; judged once at the trip's start. The price of charge of
-# reward.trip_range_aware turns on it, so the agent sees it. Off by default.
-observe_trip_range: false
 # Drivability shield, applied to the agent's split before the step (hev_rl/sim/physics.py):
 #   none  the paper's action as it is: a split that gives the engine too little falls behind
 #   fill  the engine gives at least what the motor cannot (where FASTSim's control starts it)

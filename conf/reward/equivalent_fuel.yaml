@@ -41,13 +41,6 @@ soc_ref_kinetic: 0.0
 # above min_soc (Prius 4 x WLTP-C3: 0.266, min_soc 0.25); 0.01 leaves the feedback room to hold
 # the SOC off min_soc, where the rule's own charge sustaining would take over.
 trip_end_soc_margin: 0.01
-# soc_ref trip: price a trip that the battery covers (its all-electric energy, estimated from
-# the trace as a navigation system estimates it from the route, at most the charge between the
-# start and the trip's end SOC) with s0 = 0, the costate of a SOC floor the trip never reaches;
-# other trips keep s0. Needs the agent to see which (env.observe_trip_range). Measured with
-# experiment=trip (docs/trips.md, fourth round): the i3 6/6 cells (2/6 without), the Volt 1/6
-# (6/6 without; its flag changes between training trips), so off there.
-trip_range_aware: false
 # Falling behind the trace: per step missed, and per m/s of miss.
 a2: 0.0
 speed_tol_mps: 0.01

@@ -2,31 +2,12 @@
 critic loss. The learner knows nothing of priorities: `update` takes a batch with weights and
 returns the TD errors.
 
-Options beyond the paper (conf/agent/ddpg.yaml; all off by default):
+Options beyond the paper (conf/agent/ddpg.yaml; all off by default). Ways of learning tried and
+removed are in docs/tried.md, with their measurements and the commit where their code last lived.
   twin_critics         two critics, the TD target from the smaller target estimate (TD3's
                        clipped double Q, Fujimoto et al. 2018); the actor climbs the first.
-  actor_twin_min       with twin_critics: the actor climbs the smaller of the two critics'
-                       estimates (SAC's actor objective) instead of the first's (TD3's). Where
-                       one critic's error makes an action look better than it is, the other
-                       seldom agrees, so the actor exploits fewer errors; with gamma 0 it is
-                       the one place the second critic acts at all.
   target_dropout       the target critic runs with MC dropout as the fitted critic does, so
                        that both sides of the TD error are the same estimator.
-  actor_search_points  K > 0: the actor regresses onto the best of K evenly spaced actions and
-                       its own, as the critic scores them (an amortised argmax, as in QT-Opt's
-                       cross-entropy search, here a grid since the action is one number),
-                       instead of following the critic's gradient. Where Q has several
-                       maxima (engine off, or engine carrying the demand) or flat parts (the
-                       deadband), the gradient stays at the nearest one; the search does not.
-  actor_smoothing_sigma  > 0: the actor climbs the critic averaged over Gaussian noise on its
-                       action, E[Q(s, clip(pi(s) + eps))], eps ~ N(0, sigma^2), with
-                       actor_smoothing_samples draws per state: SAC's reparametrised objective
-                       with a fixed spread (SB3's SAC was ahead of us on US06 in
-                       scripts/compare_peers.py). Where Q jumps in the action (engine off at
-                       u <= 0, an engine burning idle fuel just above it), the averaged Q slopes
-                       across the jump, so the gradient can carry the actor over it. Measured
-                       at 0.3 on experiment=cs: 69/75 benchmark cells against 71/75 without
-                       (scripts/results/bench_cs_smooth.txt), so it is off there.
   switch_action        a number in [-1, 1] (null: off): where the critic's mean estimate rates
                        this action above the actor's, the policy takes it (in training and in
                        evaluation). With the engine_kw map, -1 is engine off. Engine on and off
@@ -51,7 +32,6 @@ from hev_rl.agent.adam import Adam, flatten_parameters_
 from hev_rl.agent.networks import Actor, Critic, mc_dropout_q
 from hev_rl.agent.replay import Batch
 from hev_rl.agent.subnormals import flushed_subnormals
-from hev_rl.errors import HevRlError
 
 
 @torch.no_grad()
@@ -60,32 +40,12 @@ def polyak_update(online: list[torch.Tensor], target: list[torch.Tensor], tau: f
     torch._foreach_lerp_(target, online, tau)
 
 
-TIE_BREAK_NEEDS_CAP = ("agent.tie_break_weight > 0 pulls an action down to the least one applied "
-                       "alike: it needs env.action_map=engine_kw and env.observe_demand=true "
-                       "(where that action is read)")
-
-
-def tie_break_excess(policy_u: torch.Tensor, obs: torch.Tensor,
-                     action_cap: tuple[int, float]) -> torch.Tensor:
-    """How far each action lies above the least action that does the same (0 at or below it):
-    `action_cap` = (i, factor) says that an action u above factor x obs[:, i] is applied as that
-    cap (the engine_kw map: the engine capped at the step's demand, `PowerSplitEnv.action_cap`)."""
-    index, factor = action_cap
-    cap_u = factor * obs[:, index:index + 1]
-    return torch.clamp(policy_u - cap_u, min=0.0)
-
-
 class DDPG:
-    def __init__(self, obs_dim: int, act_dim: int, cfg: Any, explicit_gradients: bool = True,
-                 action_cap: tuple[int, float] | None = None):
-        """`explicit_gradients`: one critic without actor search (every preset) takes its
-        gradients from the networks' explicit backward (hev_rl/agent/networks.py), autograd's
-        up to float32 rounding and ~25 % faster (scripts/bench_update.py), in every update whose smoothing
-        spread is 0. False, twin critics, the search or a smoothing spread above 0 use autograd
-        (the reference the explicit path is tested against).
-
-        `action_cap` (agent.tie_break_weight > 0 needs it): where in the observation the action
-        above which every action is applied alike is read (`tie_break_excess`)."""
+    def __init__(self, obs_dim: int, act_dim: int, cfg: Any, explicit_gradients: bool = True):
+        """`explicit_gradients`: one critic (every preset) takes its gradients from the
+        networks' explicit backward (hev_rl/agent/networks.py), autograd's up to float32
+        rounding and ~25 % faster (scripts/bench_update.py). False or twin critics use autograd
+        (the reference the explicit path is tested against)."""
         self.gamma = float(cfg.gamma)
         self.tau = float(cfg.tau)
         self.reward_scale = float(cfg.reward_scale)
@@ -93,20 +53,7 @@ class DDPG:
         self.mc_samples = int(cfg.mc_samples)
         self.action_prior_weight = float(cfg.action_prior_weight)
         self.action_prior = float(cfg.action_prior)
-        self.tie_break_weight = float(cfg.get("tie_break_weight", 0.0))
-        # Needed by `update` only (an agent loaded to act has none).
-        self.action_cap = action_cap
         self.target_dropout = bool(cfg.target_dropout)
-        self.search_points = int(cfg.actor_search_points)
-        self.smoothing_sigma = float(cfg.actor_smoothing_sigma)
-        # None: the spread stays; a share of training: it falls linearly to 0 there.
-        decay = cfg.get("actor_smoothing_decay_until")
-        self.smoothing_decay_until = None if decay is None else float(decay)
-        self.smoothing_samples = int(cfg.actor_smoothing_samples)
-        self.actor_twin_min = bool(cfg.get("actor_twin_min", False))
-        if self.actor_twin_min and not cfg.twin_critics:
-            raise HevRlError("agent.actor_twin_min=true climbs the smaller of two critics: it "
-                             "needs agent.twin_critics=true")
         self.actor = Actor(obs_dim, act_dim, list(cfg.actor_hidden))
 
         def critic() -> Critic:
@@ -127,8 +74,6 @@ class DDPG:
             net.requires_grad_(False)
         self._actor_params = list(self.actor.parameters())
         self._critic_params = [p for c in self.critics for p in c.parameters()]
-        if self.search_points:
-            self._search_grid = torch.linspace(-1.0, 1.0, self.search_points).reshape(-1, 1)
         # Each optimiser moves its parameters into one flat tensor (hev_rl/agent/adam.py), and
         # the targets are laid out alike, so that Polyak averaging is one op per network.
         self.actor_opt = Adam(self._actor_params, lr=float(cfg.actor_lr))
@@ -144,9 +89,7 @@ class DDPG:
         self.switch_action = None if switch is None else float(switch)
         self._q_numpy = self.critic.numpy_q()
         self.act_dim = int(act_dim)
-        # Smoothing needs autograd only while its spread is above 0 (see `update`).
-        self.explicit_gradients = (bool(explicit_gradients) and len(self.critics) == 1
-                                   and not self.search_points)
+        self.explicit_gradients = bool(explicit_gradients) and len(self.critics) == 1
         # Subnormals flushed to zero in the update (hev_rl/agent/subnormals.py): faster, and
         # where measured the weights equal to the bit.
         self.flush_subnormals = bool(cfg.get("flush_subnormals", True))
@@ -164,26 +107,14 @@ class DDPG:
         better = self._q_numpy(obs, alt) > self._q_numpy(obs, u)
         return np.where(better[:, None], alt, u)
 
-    def smoothing_sigma_at(self, progress: float) -> float:
-        """The actor-smoothing spread at this share of training (actor_smoothing_decay_until:
-        linearly from actor_smoothing_sigma to 0 there, then 0)."""
-        if self.smoothing_decay_until is None:
-            return self.smoothing_sigma
-        remaining = 1.0 - min(max(progress, 0.0), 1.0) / self.smoothing_decay_until
-        return self.smoothing_sigma * max(remaining, 0.0)
-
-    def update(self, batch: Batch, progress: float = 0.0) -> dict[str, Any]:
+    def update(self, batch: Batch) -> dict[str, Any]:
         """One gradient step of critic and actor on `batch`; returns TD errors and losses.
-        `progress` (the share of training done, in [0, 1]) sets an annealed smoothing spread.
         With agent.flush_subnormals, subnormal floats are 0 in the step (hev_rl/agent/
         subnormals.py)."""
         with flushed_subnormals(self.flush_subnormals):
-            return self._update(batch, progress)
+            return self._update(batch)
 
-    def _update(self, batch: Batch, progress: float) -> dict[str, Any]:
-        sigma = self.smoothing_sigma_at(progress) if self.smoothing_sigma > 0 else 0.0
-        if self.tie_break_weight and self.action_cap is None:
-            raise HevRlError(TIE_BREAK_NEEDS_CAP)
+    def _update(self, batch: Batch) -> dict[str, Any]:
         obs = torch.as_tensor(batch.obs)
         action = torch.as_tensor(batch.action)
         reward = torch.as_tensor(batch.reward) * self.reward_scale
@@ -204,7 +135,7 @@ class DDPG:
                 for target in self.critic_targets[1:]:
                     next_q = torch.minimum(next_q, target(next_obs, next_u))
                 target_q = reward + discount * not_done * next_q
-        if self.explicit_gradients and sigma <= 0:
+        if self.explicit_gradients:
             td_error, critic_loss, actor_loss = self._explicit_steps(obs, action, target_q, weight)
             polyak_update(self._polyak_online, self._polyak_target, self.tau)
             self.updates += 1
@@ -225,39 +156,18 @@ class DDPG:
         for critic in self.critics:
             critic.set_dropout(False)
         policy_u = self.actor(obs)
-        if self.search_points:
-            actor_loss = (policy_u - self._searched_action(obs, policy_u.detach())).pow(2).mean()
-        elif sigma > 0:
-            k = self.smoothing_samples
-            # Draws from torch's generator, seeded from the config and saved in checkpoints.
-            noisy_u = (policy_u.unsqueeze(0) + sigma * torch.randn(
-                (k, *policy_u.shape))).clamp(-1.0, 1.0)
-            actor_loss = -self._actor_q(obs.repeat(k, 1),
-                                        noisy_u.reshape(-1, policy_u.shape[1])).mean()
-        else:
-            actor_loss = -self._actor_q(obs, policy_u).mean()
+        # TD3's actor: it climbs the first critic; the second acts in the TD target only.
+        actor_loss = -self.critic(obs, policy_u).mean()
         if self.action_prior_weight:
             # a tie-breaker toward the prior action (engine off), see conf/agent/ddpg.yaml
             actor_loss = actor_loss + self.action_prior_weight * (
                 policy_u - self.action_prior).pow(2).mean()
-        if self.tie_break_weight:
-            # among actions applied alike, the least (see conf/agent/ddpg.yaml)
-            actor_loss = actor_loss + self.tie_break_weight * tie_break_excess(
-                policy_u, obs, self.action_cap).pow(2).mean()
         self.actor_opt.step(self._gradients(actor_loss, self._actor_params))
 
         polyak_update(self._polyak_online, self._polyak_target, self.tau)
         self.updates += 1
         return {"td_error": td_error.detach().numpy(), "critic_loss": float(critic_loss.detach()),
                 "actor_loss": float(actor_loss.detach())}
-
-    def _actor_q(self, obs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        """What the actor climbs: the first critic's estimate, or (actor_twin_min) the smaller
-        of the two."""
-        q = self.critics[0](obs, u)
-        if self.actor_twin_min:
-            q = torch.minimum(q, self.critics[1](obs, u))
-        return q
 
     @torch.no_grad()
     def _explicit_steps(self, obs: torch.Tensor, action: torch.Tensor, target_q: torch.Tensor,
@@ -289,27 +199,9 @@ class DDPG:
             actor_loss = actor_loss + self.action_prior_weight * offset.pow(2).mean()
             scale = torch.full((), self.action_prior_weight).expand(policy_u.shape)
             grad_u = grad_u + (scale / policy_u.numel()) * (2.0 * offset)
-        if self.tie_break_weight:
-            # among actions applied alike, the least (see conf/agent/ddpg.yaml); clamp's
-            # backward passes the gradient where the excess is positive, and it is 0 elsewhere
-            excess = tie_break_excess(policy_u, obs, self.action_cap)
-            actor_loss = actor_loss + self.tie_break_weight * excess.pow(2).mean()
-            scale = torch.full((), self.tie_break_weight).expand(policy_u.shape)
-            grad_u = grad_u + (scale / policy_u.numel()) * (2.0 * excess)
         self.actor_opt.step(self._clipped(
             self.actor.param_grads(actor_tape, grad_u, out=self.actor_opt.grad_views)))
         return error, critic_loss, actor_loss
-
-    @torch.no_grad()
-    def _searched_action(self, obs: torch.Tensor, policy_u: torch.Tensor) -> torch.Tensor:
-        """Per observation, the best of the search grid and the actor's own action, by the
-        critic's mean estimate (n, 1)."""
-        n, k = obs.shape[0], self.search_points
-        candidates = torch.cat([self._search_grid.expand(k, n).reshape(k, n, 1),
-                                policy_u.unsqueeze(0)])          # (k + 1, n, 1)
-        q = self.critic(obs.repeat(k + 1, 1), candidates.reshape(-1, 1)).reshape(k + 1, n)
-        best = q.argmax(dim=0)
-        return candidates[best, torch.arange(n)]
 
     def _gradients(self, loss: torch.Tensor, params: list[torch.Tensor]) -> list[torch.Tensor]:
         return self._clipped(list(torch.autograd.grad(loss, params)))

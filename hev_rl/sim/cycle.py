@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from hev_rl.conf_files import cycle_names, load_cycle_config
 from hev_rl.errors import HevRlError, closest
 from hev_rl.sim.vehicle import fastsim_resources
 
@@ -328,8 +329,6 @@ def repeat_cycle(cyc: Cycle, times: int) -> Cycle:
 
 def trip_part_names() -> list[str]:
     """What a trip part can be named by config: every cycle config but the trip itself."""
-    from hev_rl.config import cycle_names
-
     return [n for n in cycle_names() if n != "trip"]
 
 
@@ -385,8 +384,6 @@ def _load_trip_spec(text: str) -> Cycle:
 def load_cycle(name: str | Path) -> Cycle:
     """A cycle by config name (wltp_c3, udds, hwfet, us06, nedc, trip), FASTSim file name, CSV
     path, or trip spec (`udds+hwfet+us06`, `wltp_c3*4`)."""
-    from hev_rl.config import cycle_names, load_cycle_config
-
     text = str(name)
     if _is_trip_spec(text):
         return _load_trip_spec(text)

@@ -77,7 +77,7 @@ def is_cs(init_soc: object) -> bool:
 
 def default_cs_soc_margin() -> float:
     """env.cs_soc_margin's default (conf/env/default.yaml), for callers without an env config."""
-    from hev_rl.config import load_group_config
+    from hev_rl.conf_files import load_group_config
 
     return float(load_group_config("env", "default").cs_soc_margin)
 
