@@ -328,9 +328,10 @@ def cycles() -> None:
     from hev_rl.sim.cycle import fastsim_cycle_names, load_cycle
 
     typer.echo("configs (cycle=NAME):")
+    width = max(len(name) for name in cycle_names())
     for name in cycle_names():
         cyc = load_cycle(name)
-        typer.echo(f"  {name:8s} {cyc.duration_s:6.0f} s {cyc.distance_km:6.2f} km "
+        typer.echo(f"  {name:{width}s} {cyc.duration_s:6.0f} s {cyc.distance_km:6.2f} km "
                    f"max {cyc.max_speed_kmh:5.1f} km/h")
     typer.echo(f"FASTSim bundled (cycle=FILE): {', '.join(fastsim_cycle_names())}")
     typer.echo("your own: cycle=path/to/file.csv (columns time_s,speed_mps[,grade])")

@@ -276,6 +276,19 @@ def vehicle_from_config(node: Any):
     return load_vehicle(node["db_id"], overrides)
 
 
+# Options removed since runs were saved with them (docs/tried.md), with the value that turned
+# them off (ANY: a setting of an option that acted only with another on): a run saved with that
+# value reads as one without the key.
+ANY = object()
+RETIRED_KEYS = (("agent", "actor_search_points", 0), ("agent", "actor_smoothing_sigma", 0.0),
+                ("agent", "actor_smoothing_samples", ANY),
+                ("agent", "actor_smoothing_decay_until", ANY),
+                ("agent", "actor_twin_min", False), ("agent", "tie_break_weight", 0.0),
+                ("env", "preview_s", 0), ("env", "observe_trip_range", False),
+                ("reward", "trip_range_aware", False))
+RETIRED_AT = "eb56bdb"
+
+
 def load_run_config(path: Path) -> DictConfig:
     """A run folder's saved config.yaml, read as the code that wrote it meant it.
 
@@ -290,6 +303,13 @@ def load_run_config(path: Path) -> DictConfig:
         raise HevRlError(f"{path} is not a config mapping")
     if "env" in saved and "shield" not in saved.env:
         saved.env.shield = "none"
+    for group, key, off in RETIRED_KEYS:
+        if group in saved and key in saved[group]:
+            value = saved[group][key]
+            if off is not ANY and value != off:
+                raise HevRlError(f"{path}: {group}.{key}={value} was measured and removed "
+                                 f"(docs/tried.md); this run needs hev-rl at commit {RETIRED_AT}")
+            del saved[group][key]  # off: the behaviour of the code that remains
     # Keys added since the run was saved: their defaults, which are the behaviour of the code
     # that wrote it (every option added since is off by default, or, as agent.flush_subnormals,
     # changed the speed and, where measured, not a bit of the result).

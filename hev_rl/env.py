@@ -50,6 +50,9 @@ _POWERTRAIN_BOUNDS = ([0.0, -2.0], [2.0, 2.0])
 _DEMAND_BOUNDS = (-5.0, 5.0)
 _SHIELD_BOUNDS = (0.0, 1.0)
 _TRIP_BOUNDS = (0.0, 1.0)
+# The SOC integral feature, J / soc_band_halfwidth: a SOC off the line by a whole window for the
+# whole trip at most.
+_SOC_INTEGRAL_BOUNDS = (-20.0, 20.0)
 
 CycleSampler = Callable[[np.random.Generator], Cycle]
 # The greedy (adaptive-ECMS) action's price of falling behind the trace, in reward units per m/s:
@@ -68,10 +71,12 @@ class ObservationSpec:
     demand: bool = False       # the cycle power of the step about to be taken
     shield: bool = False       # the shield's hold: share of min_fc_time_on still to run
     trip: bool = False         # the share of the trip's distance still ahead
+    soc_integral: bool = False  # the integral of the SOC's distance from the trip line
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> ObservationSpec:
-        for key in ("observe_powertrain", "observe_demand", "observe_shield", "observe_trip"):
+        for key in ("observe_powertrain", "observe_demand", "observe_shield", "observe_trip",
+                    "observe_soc_integral"):
             if not isinstance(cfg[key], bool):
                 raise HevRlError(f"env.{key}={cfg[key]!r}: allowed true, false")
         if cfg["soc_observation"] not in SOC_OBSERVATIONS:
@@ -81,7 +86,8 @@ class ObservationSpec:
         if isinstance(halfwidth, bool) or not isinstance(halfwidth, (int, float)) or not 0 < halfwidth <= 1:
             raise HevRlError(f"env.soc_band_halfwidth={halfwidth!r}: must be a number in (0, 1]")
         return cls(cfg["observe_powertrain"], cfg["soc_observation"], float(halfwidth),
-                   cfg["observe_demand"], cfg["observe_shield"], cfg["observe_trip"])
+                   cfg["observe_demand"], cfg["observe_shield"], cfg["observe_trip"],
+                   cfg["observe_soc_integral"])
 
     @property
     def demand_index(self) -> int | None:
@@ -90,7 +96,7 @@ class ObservationSpec:
 
     @property
     def dim(self) -> int:
-        return 4 + 2 * self.powertrain + self.demand + self.shield + self.trip
+        return 4 + 2 * self.powertrain + self.demand + self.shield + self.trip + self.soc_integral
 
     def space(self) -> spaces.Box:
         low, high = list(_PAPER_BOUNDS[0]), list(_PAPER_BOUNDS[1])
@@ -100,7 +106,8 @@ class ObservationSpec:
             low += _POWERTRAIN_BOUNDS[0]
             high += _POWERTRAIN_BOUNDS[1]
         for wanted, (lo, hi) in ((self.demand, _DEMAND_BOUNDS), (self.shield, _SHIELD_BOUNDS),
-                                 (self.trip, _TRIP_BOUNDS)):
+                                 (self.trip, _TRIP_BOUNDS),
+                                 (self.soc_integral, _SOC_INTEGRAL_BOUNDS)):
             if wanted:
                 low.append(lo)
                 high.append(hi)
@@ -295,6 +302,13 @@ class _Runs:
         # Where each run's trip reference starts: its start SOC, or (training, with
         # train.trip_ref_spread) off it, so that the policy meets SOCs off the line.
         self.trip_ref_start = np.full(n_runs, np.nan)
+        # reward.soc_integral, env.observe_soc_integral: each run's integral J of (reference -
+        # SOC) over the share of the trip driven, to the sample it is at.
+        self.uses_integral = bool(self.reward.integral_gain) or self.obs.soc_integral
+        if self.obs.soc_integral and not self.reward.trip:
+            raise HevRlError("env.observe_soc_integral=true is the integral of the SOC's distance "
+                             "from the trip line: it needs reward.soc_ref=trip")
+        self.soc_integral = np.zeros(n_runs)
 
     @staticmethod
     def _engine_min_kw(veh: Vehicle, eff_share: object, action_map: str) -> float:
@@ -378,6 +392,7 @@ class _Runs:
         self.traces[b] = np.empty((len(cyc), P.N_SIGNALS))
         P.initial_row(self.veh.kernel, soc, cyc.speed_mps[0], self.traces[b][0])
         self.index[b] = 0
+        self.soc_integral[b] = 0.0
 
     def observe(self, b: int) -> np.ndarray:
         cyc, i = self.cycles[b], int(self.index[b])
@@ -412,6 +427,10 @@ class _Runs:
             # How much trip is left decides how much battery may be spent now: on a trip longer
             # than the electric range, the optimum spreads the charge over the whole trip.
             features.append(1.0 - self.share_driven[b][i])
+        if self.obs.soc_integral:
+            # What the reward's integral term adds to s (reward.soc_integral), in the SOC
+            # feature's units and sign: the reward is then a function of the observation.
+            features.append(-self.soc_integral[b] / self.obs.soc_band_halfwidth)
         return np.array(features, dtype=np.float32)
 
     def shares(self, u: np.ndarray, runs: np.ndarray | None = None) -> np.ndarray:
@@ -470,13 +489,15 @@ class _Runs:
         return prev, rows, mps, dt
 
     def _reward_inputs(self, runs: np.ndarray) -> tuple[Any, Any, Any]:
-        """(soc_ref, demand_kw) of the reward for the steps the runs `runs` take now."""
+        """(soc_ref, demand_kw, soc_integral) of the reward for the steps the runs `runs` take
+        now."""
         soc_ref = None
         if self.reward.trip:  # the reference at each step's start, as the feedback reads it
             soc_ref = np.array([self.trip_reference(b, int(self.index[b]))
                                 for b in range(self.n_runs)])[runs]
         demand = self._next_demand_kw()[runs] if self.reward.baseline_veh is not None else None
-        return soc_ref, demand
+        integral = self.soc_integral[runs].copy() if self.reward.integral_gain else None
+        return soc_ref, demand, integral
 
     def equivalence(self, reward: Any = None) -> np.ndarray:
         """Each run's equivalent-fuel s for the step about to be taken (the reward's, or
@@ -484,8 +505,10 @@ class _Runs:
         reward = self.reward if reward is None else reward
         runs = np.arange(self.n_runs)
         prev = np.array([self.traces[b][self.index[b]] for b in runs])
-        soc_ref, _ = self._reward_inputs(runs)
-        return reward.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH])
+        soc_ref, _, integral = self._reward_inputs(runs)
+        if reward.integral_gain and integral is None:  # another reward than the env's own
+            integral = self.soc_integral.copy()
+        return reward.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], integral)
 
     def greedy_actions(self, candidates: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Per run, the candidate action of least equivalent fuel, (fuel + s x battery output)
@@ -525,18 +548,31 @@ class _Runs:
         runs = np.arange(n)
         share = self.shares(self.split_actions(u))
         prev, rows, mps, dt = self._advance(share, runs)
-        soc_ref, step_kw = self._reward_inputs(runs)
+        soc_ref, step_kw, integral = self._reward_inputs(runs)
         truncated = np.zeros(n, dtype=bool)
         for b in range(n):
             self.index[b] += 1
             self.traces[b][self.index[b]] = rows[b]
             truncated[b] = self.index[b] == len(self.cycles[b]) - 1
-        return self.reward(prev, rows, mps, dt, soc_ref, step_kw), truncated, share
+            if self.uses_integral:
+                self._integrate(b)
+        return (self.reward(prev, rows, mps, dt, soc_ref, step_kw, soc_integral=integral),
+                truncated, share)
+
+    def _integrate(self, b: int) -> None:
+        """Run b's SOC integral over the step it has just taken: (reference - SOC) at the
+        step's end, times the share of the trip the step drove."""
+        i = int(self.index[b])
+        share = self.share_driven[b]
+        shortfall = self.trip_reference(b, i) - self.traces[b][i][P.SOC]
+        self.soc_integral[b] += shortfall * (share[i] - share[i - 1])
 
     def state(self, b: int) -> dict[str, Any]:
         """What a checkpoint needs to continue run b mid-episode."""
         cyc = self.cycles[b]
         return {"index": int(self.index[b]), "traces": self.traces[b].copy(),
+                "soc_integral": float(self.soc_integral[b]),
+                "trip_ref_start": float(self.trip_ref_start[b]),
                 "cycle": {"name": cyc.name, "time_s": cyc.time_s.copy(),
                           "speed_mps": cyc.speed_mps.copy(), "grade": cyc.grade.copy()}}
 
@@ -547,6 +583,9 @@ class _Runs:
         self.share_driven[b] = self._share_driven(self.cycles[b])
         self.traces[b] = np.array(state["traces"])
         self.index[b] = int(state["index"])
+        self.soc_integral[b] = float(state.get("soc_integral", 0.0))
+        # A state saved before the reference's start was kept: the run's start SOC (no offset).
+        self.trip_ref_start[b] = float(state.get("trip_ref_start", self.traces[b][0][P.SOC]))
 
 
 class PowerSplitEnv(gym.Env):

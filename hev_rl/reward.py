@@ -27,12 +27,19 @@ equivalent_fuel (conf/reward/equivalent_fuel.yaml): the cost ECMS minimises, wit
   depleting trip (hev_rl/optimal/ecms.py); with it the battery is spread over the whole trip
   instead of being emptied first. The caller passes the reference of each step's start.
 
+  soc_integral (soc_ref "trip" only; a gain ki, 0 = off): s gains ki x J / window, J the integral
+  of (reference - SOC) over the share of the trip driven (SOC x share, from the trip's start;
+  the caller keeps it). With the proportional feedback alone the SOC settles where k's pull
+  balances the difference between s0 and the trip's own price of charge: on an urban trip
+  (low power, a lower price) 0.01-0.03 above the line all the way, so the battery is not
+  spent by the trip's end; the integral term takes that offset out (docs/trips.md).
+
   soc_ref_kinetic (a share, 0 = off): the reference is lowered by that share of the vehicle's
   kinetic energy at the step's start, in SOC (`kinetic_soc`), the room the next stop's
   regeneration will fill: a sustaining policy then arrives at a stop from high speed below its
   target by about what braking returns, instead of at it (NEDC's last stop, from 120 km/h,
   returns up to +0.025 SOC to a policy that held the target before it,
-  scripts/final_stop_regen.py). The rule-based strategy keeps a speed-dependent regen buffer for
+  scripts/studies/final_stop_regen.py). The rule-based strategy keeps a speed-dependent regen buffer for
   the same reason. It reads only the present speed, so the reward stays causal.
 """
 
@@ -131,15 +138,21 @@ class Reward:
     # electric_baseline_price "s0": the baseline priced at s0 alone, not the step's s (then it
     # is a function of the cycle alone, which no action changes)
     baseline_at_s0: bool = False
+    # soc_integral (soc_ref "trip" only): the gain on the integral of the SOC's shortfall
+    # below the trip line over the share of the trip driven (the caller passes the integral,
+    # in SOC x share); 0 = off.
+    integral_gain: float = 0.0
 
     def __call__(self, prev: np.ndarray, rows: np.ndarray, cycle_mps: np.ndarray,
                  dt_s: np.ndarray, soc_ref: np.ndarray | None = None,
                  demand_kw: np.ndarray | None = None,
-                 s_offset: np.ndarray | float = 0.0) -> np.ndarray:
+                 s_offset: np.ndarray | float = 0.0,
+                 soc_integral: np.ndarray | None = None) -> np.ndarray:
         """Rewards of the steps from rows `prev` to rows `rows` (B, N_SIGNALS); `soc_ref` (B,)
         is the trip reference at each step's start (soc_ref "trip" only), `demand_kw` (B,) each
         step's cycle power (electric_baseline only), `s_offset` a shift of the equivalent-fuel
-        reward's s (the residual policy's correction, hev_rl/optimal/aecms.py; 0: the reward)."""
+        reward's s (the residual policy's correction, hev_rl/optimal/aecms.py; 0: the reward),
+        `soc_integral` (B,) the integral at each step's start (soc_integral > 0 only)."""
         c = self.coeffs
         miss_mps = np.abs(cycle_mps - rows[:, P.MPS_ACH])
         penalty = c["a2"] * (miss_mps > c["speed_tol_mps"]) + c["a2_per_mps"] * miss_mps
@@ -147,7 +160,7 @@ class Reward:
             drawn_kw = rows[:, P.FC_KW_IN] + rows[:, P.ESS_KW_OUT]
             low_soc = (c["soc_ref"] - rows[:, P.SOC]) > c["beta"]
             return -c["a1"] * drawn_kw * dt_s - c["a3"] * low_soc - penalty
-        s = self.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH]) + s_offset
+        s = self.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], soc_integral) + s_offset
         equivalent_kw = rows[:, P.FC_KW_IN] + s * rows[:, P.ESS_KW_OUT]
         if self.baseline_veh is not None:
             if demand_kw is None:
@@ -159,10 +172,13 @@ class Reward:
         return -c["a1"] * equivalent_kw * dt_s - penalty
 
     def equivalence(self, soc: np.ndarray, soc_ref: np.ndarray | None = None,
-                    speed_mps: np.ndarray | float = 0.0) -> np.ndarray:
+                    speed_mps: np.ndarray | float = 0.0,
+                    soc_integral: np.ndarray | None = None) -> np.ndarray:
         """The equivalent-fuel reward's s at a SOC (kW fuel per kW battery output); `soc_ref`
         is the trip reference there (soc_ref "trip", which needs it), `speed_mps` the speed
-        there (soc_ref_kinetic lowers the reference by a share of its kinetic energy)."""
+        there (soc_ref_kinetic lowers the reference by a share of its kinetic energy),
+        `soc_integral` the integral of (reference - SOC) over the share of the trip driven so
+        far (soc_integral > 0, which needs it)."""
         c = self.coeffs
         if self.trip:
             if soc_ref is None:
@@ -173,7 +189,16 @@ class Reward:
         if self.kinetic_soc_per_mps2:
             ref = ref - self.kinetic_soc_per_mps2 * np.square(speed_mps)
         s0 = c["equivalence_factor"] * c["equivalence_factor_scale"]
-        return s0 + c["soc_feedback"] * (ref - soc) / self.soc_window
+        s = s0 + c["soc_feedback"] * (ref - soc) / self.soc_window
+        if self.integral_gain:
+            if soc_integral is None:
+                raise HevRlError("reward.soc_integral > 0 needs the integral of each run's SOC "
+                                 "shortfall below the trip line")
+            # The proportional term alone leaves the SOC a steady distance above the line
+            # wherever the trip's price of charge is below s0 (urban driving); the integral
+            # moves s until the SOC is on it.
+            s = s + self.integral_gain * np.asarray(soc_integral) / self.soc_window
+        return s
 
 
 def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: float) -> Reward:
@@ -231,9 +256,15 @@ def make_reward(veh: Vehicle, reward_cfg: Mapping[str, Any], cs_soc_margin: floa
     if price not in BASELINE_PRICES:
         raise HevRlError(f"reward.electric_baseline_price={price!r}: allowed "
                          f"{', '.join(BASELINE_PRICES)}")
+    gain = reward_cfg.get("soc_integral", 0.0) if kind == "equivalent_fuel" else 0.0
+    if isinstance(gain, bool) or not isinstance(gain, (int, float)) or not 0 <= gain < float("inf"):
+        raise HevRlError(f"reward.soc_integral={gain!r}: must be a finite number >= 0 (0 = off)")
+    if gain and not trip:
+        raise HevRlError(f"reward.soc_integral={gain}: integrates the SOC's distance from the "
+                         "trip line, needs reward.soc_ref=trip")
     return Reward(kind, coeffs, max(veh.max_soc - veh.min_soc, 1e-9), trip, end_soc,
                   float(kinetic_soc(veh, 1.0, kinetic)), veh if baseline else None,
-                  price == "s0")
+                  price == "s0", float(gain))
 
 
 def fit_equivalence_factor(veh: Vehicle, cyc: Cycle, init_soc: float, soc_ref: float,
@@ -244,7 +275,7 @@ def fit_equivalence_factor(veh: Vehicle, cyc: Cycle, init_soc: float, soc_ref: f
     price of charge. Fitting the final SOC instead over-prices charge for a vehicle whose cycle
     ends in a climb it cannot power alone: the 2016 BMW i3 REx on WLTP-C3's extra-high phase,
     s0 2.98 against 2.63 here, at which its greedy policy reaches 93 % of DP on UDDS instead of
-    98 % (scripts/equivalence_factor.py --s0 fit,final). With `soc_ref_kinetic` the reference
+    98 % (scripts/studies/equivalence_factor.py --s0 fit,final). With `soc_ref_kinetic` the reference
     moves with the trace's speed (on the trace, the speed the reward reads) and the fit holds
     the SOC at the reference's mean."""
     from hev_rl.optimal.ecms import bisect_equivalence, mean_soc

@@ -62,8 +62,11 @@ def test_at_one_state_the_baseline_moves_every_action_by_the_same_amount(experim
             if abs(demand_kw) > 1.0:
                 probes += 1
                 assert offsets[0] != 0.0
-                # Its sign: driving costs charge (baseline below the reward), braking returns it.
-                assert np.sign(offsets[0]) == np.sign(demand_kw)
+                # Its sign: driving costs charge (baseline below the reward), braking returns it,
+                # priced at the step's s (below 0 where the SOC is far above the trip line: the
+                # i3, whose battery covers the trip, with the line's integral term)
+                s_step = float(envs[0].runs.equivalence()[0])
+                assert np.sign(offsets[0]) == np.sign(demand_kw) * np.sign(s_step)
         results = [env.step(u) for env in envs]
         assert results[0][0].tobytes() == results[1][0].tobytes()  # same states
         if results[0][3]:

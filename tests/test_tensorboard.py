@@ -15,7 +15,7 @@ from hev_rl.train import train
 
 pytest.importorskip("tensorboard", reason="the tensorboard extra (in dev)")
 
-# The scalars README.md names.
+# The scalars docs/experiments.md names (README, "Experiments at scale").
 EPISODE_TAGS = {"episode/total_kwh", "episode/fuel_kwh", "episode/ess_kwh", "episode/final_soc",
                 "episode/max_speed_miss_mps", "episode/soc_corrected_fuel_kwh",
                 "episode/train_return", "episode/eval_return", "episode/q_mean", "episode/q_std"}

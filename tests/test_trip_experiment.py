@@ -50,8 +50,9 @@ def test_the_preset_starts_full_on_four_wltps_and_observes_the_trip():
     assert compose("train", []).env.observe_trip is False  # off by default (the paper's state)
     env = _env(cfg, "wltp_c3*4")
     assert env.runs.init_soc == env.vehicle.max_soc
-    # The paper's 4, engine and motor output, demand, the shield's hold, the trip left.
-    assert env.observation_space.shape == (9,)
+    # The paper's 4, engine and motor output, demand, the shield's hold, the trip left, the
+    # SOC integral.
+    assert env.observation_space.shape == (10,)
 
 
 @pytest.mark.parametrize("where", ["start", "midway", "end"])
@@ -66,7 +67,7 @@ def test_the_trip_observation_is_the_share_of_the_distance_left(where):
     if index:
         obs = _drive_to(env, index)
     expected = 1.0 - distance_m[index] / distance_m[-1]
-    assert obs[-1] == pytest.approx(expected, abs=1e-6)
+    assert obs[-2] == pytest.approx(expected, abs=1e-6)  # the last but one: the SOC integral last
     assert {"start": 1.0, "midway": 0.5, "end": 0.0}[where] == pytest.approx(expected, abs=2e-3)
     np.testing.assert_allclose(env.current_cycle.cumulative_distance_m, distance_m, rtol=1e-12)
 
@@ -88,8 +89,9 @@ def test_the_trip_soc_observation_is_the_soc_around_the_falling_reference():
 
 def test_the_trip_reward_by_hand():
     """Each step's reward is -(fuel + s x (battery - its electric estimate)) dt with s from the
-    SOC and the trip reference at the step's start (the baseline, reward.electric_baseline, is
-    tests/test_electric_baseline.py's)."""
+    SOC, the trip reference and the integral of (reference - SOC) over the share driven, at the
+    step's start (the baseline, reward.electric_baseline, is tests/test_electric_baseline.py's);
+    the observation's last feature is that integral over the band's half-width, negated."""
     cfg = _trip_cfg()
     env = _env(cfg)
     veh = env.vehicle
@@ -106,8 +108,15 @@ def test_the_trip_reward_by_hand():
         rewards.append(r)
     t = env.traces
     i = np.arange(1, len(t))
-    reference = start + (end_soc - start) * distance_m[i - 1] / distance_m[-1]
-    s = s0 + c.soc_feedback * (reference - t[i - 1, P.SOC]) / (veh.max_soc - veh.min_soc)
+    share = distance_m[: len(t)] / distance_m[-1]
+    line = start + (end_soc - start) * share
+    # J at each sample: the sum over the steps before it of (line - SOC) at the step's end
+    # times the share of the trip the step drove.
+    integral = np.concatenate([[0.0], np.cumsum((line[1:] - t[1:, P.SOC]) * np.diff(share))])
+    window = veh.max_soc - veh.min_soc
+    assert c.soc_integral > 0  # the preset's
+    s = (s0 + c.soc_feedback * (line[i - 1] - t[i - 1, P.SOC]) / window
+         + c.soc_integral * integral[i - 1] / window)
     dt = np.diff(cyc.time_s[: len(t)])
     assert c.electric_baseline  # the preset's
     demand_kw = env.runs.demand_kw[0][i]
@@ -117,6 +126,10 @@ def test_the_trip_reward_by_hand():
     expected = -c.a1 * (t[i, P.FC_KW_IN] + s * (t[i, P.ESS_KW_OUT] - electric_kw)) * dt
     np.testing.assert_allclose(rewards, expected, rtol=1e-9, atol=1e-9)
     assert t[1:, P.FC_KW_IN].max() > 1.0 and np.ptp(s) > 0  # both terms and the feedback at work
+    # the integral term moves s by more than the tolerance above
+    assert np.abs(c.soc_integral * integral[i - 1] / window).max() > 1e-3
+    obs = env.runs.observe(0)
+    assert obs[-1] == pytest.approx(-integral[-1] / cfg.env.soc_band_halfwidth, rel=1e-5)
 
 
 def test_an_offset_reference_starts_off_the_soc_in_reward_and_observation_alike():
@@ -172,7 +185,10 @@ def test_the_reward_needs_the_reference_it_moves_with():
 
 @pytest.mark.parametrize(("overrides", "message"), [
     (["reward.soc_ref=trips"], "reward.soc_ref='trips': allowed cs, trip or a number"),
-    (["reward.soc_ref=cs"], "env.soc_observation=trip is the SOC around the trip reference"),
+    (["reward.soc_ref=cs", "reward.soc_integral=0", "env.observe_soc_integral=false"],
+     "env.soc_observation=trip is the SOC around the trip reference"),
+    (["reward.soc_ref=cs"], "reward.soc_integral=10.0: integrates the SOC's distance from the "
+                            "trip line, needs reward.soc_ref=trip"),
     (["env.observe_trip=yes"], "env.observe_trip='yes': allowed true, false"),
     (["env.soc_observation=route"], "allowed window, band, trip"),
     (["reward.trip_end_soc_margin=0.7"], "must lie below max_soc"),

@@ -2,7 +2,7 @@
 
 Trials here train for one or two episodes of a 200-step cycle; what is tested is the study's
 bookkeeping (no trial lost or duplicated, crashes recorded, dead workers' trials retried), not
-the quality of the tuned reward (scripts/compare_tuned_reward.py measures that).
+the quality of the tuned reward (scripts/studies/compare_tuned_reward.py measures that).
 """
 
 from __future__ import annotations

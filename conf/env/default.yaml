@@ -47,6 +47,11 @@ observe_shield: false
 # longer than the electric range, how much battery may be spent now depends on how much trip is
 # left. Off by default (the paper's state); conf/experiment/trip.yaml turns it on.
 observe_trip: false
+# Add the integral of the SOC's distance from the trip line over the share of the trip driven
+# (J / soc_band_halfwidth, the sign of the SOC feature), which reward.soc_integral prices: with
+# it the reward is a function of what the agent sees. Needs reward.soc_ref=trip. Off by default;
+# conf/experiment/trip.yaml turns it on.
+observe_soc_integral: false
 # Drivability shield, applied to the agent's split before the step (hev_rl/sim/physics.py):
 #   none  the paper's action as it is: a split that gives the engine too little falls behind
 #   fill  the engine gives at least what the motor cannot (where FASTSim's control starts it)

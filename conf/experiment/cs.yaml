@@ -2,7 +2,7 @@
 # Charge-sustaining energy management: `hev-rl train experiment=cs vehicle=V seed=S`.
 # The run starts at min_soc + env.cs_soc_margin and must end there: the engine/battery split is
 # the whole problem (from a full battery the optimum is all-electric and needs no learning).
-# Every value below was chosen by measurement: scripts/cs_variants.py, log in
+# Every value below was chosen by measurement: scripts/studies/cs_variants.py, log in
 # scripts/results/cs_variants.txt; design notes in docs/design.md.
 defaults:
   - override /reward: equivalent_fuel

@@ -5,7 +5,7 @@
 # sustains, while the optimum (DP) spreads the charge over the trip and runs the engine where it
 # is efficient. The agent sees how much trip is left and is rewarded on the equivalent fuel
 # against a SOC line falling with the distance driven. Every value was chosen by measurement:
-# scripts/trip_reward_ceiling.py (the reward's greedy ceiling) and scripts/bench_trips.py, logs
+# scripts/studies/trip_reward_ceiling.py (the reward's greedy ceiling) and scripts/bench_trips.py, logs
 # in scripts/results/; design notes in docs/trips.md.
 defaults:
   - override /reward: equivalent_fuel
@@ -25,6 +25,9 @@ env:
   soc_observation: trip
   # The share of the trip still ahead, as a navigation system gives it.
   observe_trip: true
+  # The integral the reward's integral term prices (reward.soc_integral), so that the reward is
+  # a function of what the policy sees.
+  observe_soc_integral: true
   # As experiment=cs: the step's cycle power, the ramps' state and the shield's feature (with
   # fill, which holds nothing, it is non-zero only in the steps where the shield had to raise the
   # engine; kept as measured, the networks' input unchanged).
@@ -38,13 +41,13 @@ env:
   # small demand any u > 0 gave a sliver at 10-25 % efficiency (Volt 0.001-0.12 kW, i3 0.28-0.32
   # kW on 4 x WLTP-C3 from full, 0.0009-0.0019 kWh where DP burns none). DP's own solutions burn at most 0.005 kWh
   # below it on the benchmark's trips (Prius mixed; 0.8 would take 0.3-1.2 kWh of DP's fuel
-  # there): scripts/check_engine_deadband.py, scripts/results/check_engine_deadband.txt.
+  # there): scripts/studies/check_engine_deadband.py, scripts/results/check_engine_deadband.txt.
   engine_min_eff_share: 0.7
   # The shield: fill (the engine gives what the motor cannot) and the look-ahead floor (the
   # engine starts early enough, for its ramp limit, for what the motor and the battery's charge
   # cannot give in the next 6 s: fc_sec_to_peak_pwr, the time it takes from 0 to full), instead
   # of the hold (a shield-started engine kept on 30 s at max_fc_eff_kw or more). Why, measured on
-  # trained policies (scripts/check_trip_shield.py, docs/trips.md): the hold's forced running
+  # trained policies (scripts/studies/check_trip_shield.py, docs/trips.md): the hold's forced running
   # was the whole of the Volt's 0.546 kWh and the i3's 0.064 on the mixed trip (DP: 0.027,
   # 0.006, which fill gives); fill alone let the Prius fall 0.72 m/s behind on US06 and where
   # the battery reaches min_soc near the trip's end; the look-ahead keeps both (Prius seed 1:
@@ -57,7 +60,7 @@ env:
 reward:
   soc_ref: trip
   # s0 and the feedback k set the reward's greedy ceiling (a policy that maximises each step's
-  # reward), measured by scripts/trip_reward_ceiling.py against DP from full on 4 x WLTP-C3 and
+  # reward), measured by scripts/studies/trip_reward_ceiling.py against DP from full on 4 x WLTP-C3 and
   # on udds+hwfet+us06+hwfet+udds+nedc (scripts/results/trip_reward_ceiling.txt). A lower s0
   # than cs's 1 / fc_peak_eff: on a depleting trip the battery's charge is worth less than
   # the fuel that would restore it at peak efficiency. s0 = 0.86 / fc_peak_eff (Prius 2.15) and
@@ -71,6 +74,19 @@ reward:
   # hold the SOC nearer the line and lose 3-5 % of fuel on the Prius; k 2-3 let the SOC end
   # 0.02 above DP's on the mixed trip at s0 0.88).
   soc_feedback: 4.0
+  # An integral term on the SOC's distance from the line, s += ki J / window, and the line
+  # ending at min_soc. With the proportional term alone the SOC settled 0.01-0.03 above the line
+  # wherever the trip's price of charge is below s0, and the line ended 0.01 above min_soc where
+  # DP ends at it on urban trips: the reward's greedy policy (A-ECMS at these settings) burned
+  # 1.108 x DP's fuel on WLTP-C3's low phase x 24 (74 km), Prius, ending 0.281 against DP's
+  # 0.250; with ki 10 and the line to min_soc 1.009 x, 0.253. Chosen on validation trips made of
+  # WLTP-C3 and its phases only (4 x WLTP-C3, low x 24, low + medium x 9, extra-high x 9, 71-93
+  # km), the Prius, C-MAX and Sonata, as the greedy policy's fuel / DP's (mean, worst of 12):
+  # neither (the preset before) 1.047, 1.153; the line to min_soc alone 1.032, 1.110; ki 5
+  # 1.016, 1.041; ki 10 1.010, 1.019; ki 20 1.009, 1.020; the integral with the line 0.01 above
+  # min_soc 1.034, 1.090 (scripts/studies/trip_integral.py, scripts/results/trip_integral.txt).
+  soc_integral: 10.0
+  trip_end_soc_margin: 0.0
   # The critic fits each step's reward less its price driven electrically (a function of the
   # state alone, so no step's best action moves): what the split changes, a few units, instead
   # of the whole price of the demand, 0-150. At a 0.5 kW step an engine step costs 0.3 units more

@@ -18,7 +18,7 @@ a1: 1.0
 equivalence_factor: fit
 # s0 = equivalence_factor x this: a share of auto that holds for every vehicle (experiment=trip:
 # on a depleting trip a battery kWh is worth less than the fuel that restores it at peak
-# efficiency, scripts/trip_reward_ceiling.py).
+# efficiency, scripts/studies/trip_reward_ceiling.py).
 equivalence_factor_scale: 1.0
 # Change of s per SOC window of deviation from soc_ref. ECMS with this feedback, run greedily,
 # reaches 97-100 % of the DP optimum on the five vehicles and five cycles with the final SOC
@@ -34,13 +34,17 @@ soc_ref: cs
 # Share of the vehicle's kinetic energy (at the step's start) by which the reference is lowered:
 # the room the next stop's regeneration will fill, so that a sustaining policy arrives at a stop
 # below its target by about what braking returns. 0 = off. Greedy, five vehicles x five cycles
-# (scripts/equivalence_factor.py --ref-kinetic): median share of DP 99.58 % at 0, 99.69 at 0.2,
+# (scripts/studies/equivalence_factor.py --ref-kinetic): median share of DP 99.58 % at 0, 99.69 at 0.2,
 # 99.72 at 0.3, 99.67 at 0.4; the C-MAX's NEDC end SOC +0.015 -> +0.004 at 0.3.
 soc_ref_kinetic: 0.0
 # soc_ref trip: where the reference ends, above min_soc. DP from full on a trip ends 0.01-0.02
 # above min_soc (Prius 4 x WLTP-C3: 0.266, min_soc 0.25); 0.01 leaves the feedback room to hold
 # the SOC off min_soc, where the rule's own charge sustaining would take over.
 trip_end_soc_margin: 0.01
+# soc_ref trip: the gain ki of an integral term, s += ki x J / window, J the integral of
+# (reference - SOC) over the share of the trip driven (hev_rl/reward.py). 0 = off (the paper's
+# and experiment=cs's proportional feedback); experiment=trip sets it (docs/trips.md).
+soc_integral: 0.0
 # Falling behind the trace: per step missed, and per m/s of miss.
 a2: 0.0
 speed_tol_mps: 0.01

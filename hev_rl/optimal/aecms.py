@@ -6,7 +6,9 @@ fuel power + s x battery power, with
     s = s0 + k (SOC_ref - SOC) / window,   SOC_ref = target - share x kinetic energy (in SOC)
 
 (charge sustaining), or SOC_ref a line falling with the distance driven from the start SOC to
-min_soc + margin at the trip's end (a plug-in hybrid from full on a trip, `trip=True`). That is
+min_soc + margin at the trip's end (a plug-in hybrid from full on a trip, `trip=True`; with
+experiment=trip's integral term too, s += ki J / window, J the integral of SOC_ref - SOC over
+the share of the trip driven, and its margin, both taken from the preset). That is
 the equivalent-fuel reward's step-wise argmax (`PowerSplitEnv.greedy_actions`), so it is the best
 a one-step (gamma 0) learner of that reward can reach, and it needs no training. It runs in the
 environment the agent runs in (the preset's action map, engine deadband and shield with its

@@ -403,11 +403,28 @@ def load_cycle(name: str | Path) -> Cycle:
 
 def cycle_from_config(cfg) -> Cycle:
     """Build the cycle a `conf/cycle/*.yaml` node describes (keys: name, source, file/path or
-    parts, repeat), driven `repeat` times in a row."""
+    parts, crop_s, repeat), driven `repeat` times in a row."""
     base = _base_cycle_from_config(cfg)
+    if cfg.get("crop_s") is not None:
+        base = crop_seconds(base, cfg.get("crop_s"), str(cfg.get("name") or base.name))
     # A config saved before `repeat` existed drives its cycle once.
     repeat = cfg.get("repeat")
     return base if repeat is None else repeat_cycle(base, check_repeat(repeat))
+
+
+def crop_seconds(cyc: Cycle, window: Any, name: str) -> Cycle:
+    """The samples of `cyc` from time t0 to t1 (both included; `window` = [t0, t1] in s), its
+    time shifted to start at 0: a phase of a cycle (cycle.crop_s)."""
+    try:
+        t0, t1 = (float(t) for t in window)
+    except (TypeError, ValueError):
+        raise HevRlError(f"cycle.crop_s={window!r}: must be [start_s, end_s]") from None
+    keep = (cyc.time_s >= t0) & (cyc.time_s <= t1)
+    if not (0 <= t0 < t1) or keep.sum() < 2:
+        raise HevRlError(f"cycle.crop_s={window!r}: must be [start_s, end_s] with 0 <= start_s "
+                         f"< end_s, within {cyc.name}'s 0-{cyc.time_s[-1]:g} s")
+    return Cycle(name, cyc.time_s[keep] - cyc.time_s[keep][0], cyc.speed_mps[keep],
+                 cyc.grade[keep])
 
 
 def _base_cycle_from_config(cfg) -> Cycle:

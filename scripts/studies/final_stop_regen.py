@@ -1,6 +1,6 @@
 """The SOC a cycle's last stop puts back into the battery, per vehicle (docs/charge_sustaining.md).
 
-    python scripts/final_stop_regen.py [--vehicles prius,cmax,sonata,volt,i3]
+    python scripts/studies/final_stop_regen.py [--vehicles prius,cmax,sonata,volt,i3]
                                        [--cycles nedc,wltp_c3,hwfet,us06,udds]
 
 FASTSim's rule-based control from the charge-sustaining start; for each cycle, the SOC at its

@@ -1,7 +1,7 @@
 """Trained trip policies and an always-engine-off policy through other shield settings than the
 ones they were trained with: is the fuel (and the speed miss) the policy's or the shield's?
 
-    python scripts/check_trip_shield.py [--out outputs/bench/trips]
+    python scripts/studies/check_trip_shield.py [--out outputs/bench/trips]
         [--shields hold,fill,fill+5,hold+5] volt_s0 i3_s1 ...   (runs under --out/runs)
 
 A shield setting is env.shield, optionally `+N`: env.shield_ahead_s=N (the look-ahead floor).

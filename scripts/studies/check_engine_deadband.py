@@ -2,7 +2,7 @@
 the engine_kw map's deadband (env.engine_min_eff_share): a deadband that DP's own solution does
 not use costs nothing against the benchmark.
 
-    python scripts/check_engine_deadband.py [--vehicles prius,cmax,sonata] [--shares 0.5,0.6,0.7,0.8]
+    python scripts/studies/check_engine_deadband.py [--vehicles prius,cmax,sonata] [--shares 0.5,0.6,0.7,0.8]
 
 Prints per vehicle, trip and share: the deadband's engine output (kW) and DP's fuel kWh below it.
 """

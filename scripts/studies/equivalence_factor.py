@@ -1,6 +1,6 @@
 """The equivalent-fuel reward's ceiling: greedy ECMS with the reward's own fixed s0 and SOC feedback.
 
-    python scripts/equivalence_factor.py [--vehicles prius,volt,cmax,i3,sonata]
+    python scripts/studies/equivalence_factor.py [--vehicles prius,volt,cmax,i3,sonata]
                                          [--cycles wltp_c3,udds,hwfet,nedc,us06]
                                          [--feedback 5,20,50] [--s0 auto,fit,final]
                                          [--refs outputs/bench/cs/refs.csv]
@@ -37,7 +37,7 @@ def main() -> None:
     parser.add_argument("--ref-below-start", default="0",
                         help="SOC targets below the start: numbers, or 'halfstop' (half the SOC "
                              "the training cycle's last stop returns under the rule, "
-                             "scripts/final_stop_regen.py); the greedy policy and the fit of s0 "
+                             "scripts/studies/final_stop_regen.py); the greedy policy and the fit of s0 "
                              "both use start - this")
     parser.add_argument("--ref-kinetic", default="0",
                         help="shares of the vehicle's kinetic energy the SOC target sets aside "

@@ -1,6 +1,6 @@
 """Grid convergence of the DP: the optimum as the SOC and action grids grow.
 
-    python scripts/dp_grid_convergence.py [--cases prius:wltp_c3:cs,i3:udds:cs,...]
+    python scripts/studies/dp_grid_convergence.py [--cases prius:wltp_c3:cs,i3:udds:cs,...]
         [--soc-points 250,500,1000,2000,4000,8000] [--action-points 11,21,41,81,161]
 
 For each case (vehicle:cycle:start, start cd or cs) it solves the DP with the SOC grid growing at

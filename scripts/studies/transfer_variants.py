@@ -1,6 +1,6 @@
 """Which training set-up makes a WLTP-C3-trained policy follow every transfer cycle?
 
-    python scripts/transfer_variants.py [--vehicle prius] [--seeds 0,1,2] [--jobs 2]
+    python scripts/studies/transfer_variants.py [--vehicle prius] [--seeds 0,1,2] [--jobs 2]
                                         [--variants paper,a2_1000,...] [--out DIR]
 
 For every variant (a named set of Hydra overrides, below) and seed it trains on WLTP-C3 and

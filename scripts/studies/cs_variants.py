@@ -1,8 +1,8 @@
 """Charge-sustaining set-ups side by side: train each variant of `experiment=cs`, score it
 against DP from the charge-sustaining start (issue 11's criteria), print one row per run.
 
-    python scripts/cs_variants.py --variants base,gamma0 --vehicles prius --seeds 0,1 --jobs 2
-    python scripts/cs_variants.py --list
+    python scripts/studies/cs_variants.py --variants base,gamma0 --vehicles prius --seeds 0,1 --jobs 2
+    python scripts/studies/cs_variants.py --list
 
 Each variant is a list of overrides on top of `experiment=cs` (VARIANTS below). A run passes
 when, on every cycle scored, its SOC-corrected fuel is within the bound of DP's (1.03 x on the

@@ -1,6 +1,6 @@
 """A tuned reward against the paper's, at the same training budget, on the validation cycles.
 
-    python scripts/compare_tuned_reward.py --reward outputs/tune/reward/best_reward.yaml
+    python scripts/studies/compare_tuned_reward.py --reward outputs/tune/reward/best_reward.yaml
         [--vehicle prius] [--seeds 0,1,2] [--cycles udds,hwfet,nedc,us06] [override ...]
 
 Trains with `reward=paper` and with the tuned reward file (same config otherwise, e.g.

@@ -1,6 +1,6 @@
 """The trip reward's ceiling: greedy ECMS with the reward's own s0, feedback and trip reference.
 
-    python scripts/trip_reward_ceiling.py [--vehicles prius] [--trips wltp_c3*4,...]
+    python scripts/studies/trip_reward_ceiling.py [--vehicles prius] [--trips wltp_c3*4,...]
                                           [--s0 2.0,2.2,2.5] [--feedback 1,2,5,20]
                                           [--margin 0.01] [--refs outputs/bench/trips/refs.csv]
 
