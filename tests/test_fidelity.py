@@ -3,7 +3,7 @@
 Tolerances are the project's (issue 2): fuel and battery kWh within 0.5 % (or 0.005 kWh), final
 SOC within 0.002, maximum speed miss within 0.02 m/s. Beyond them, the per-step traces of the
 paper's runs are compared too: the re-code evaluates FASTSim's expressions in FASTSim's order
-and agrees to within rounding (most runs bit for bit; see README, "Fidelity").
+and agrees to within rounding (most runs bit for bit; see README, "Other checks").
 """
 
 from __future__ import annotations
