@@ -302,9 +302,9 @@ class _Runs:
         # Where each run's trip reference starts: its start SOC, or (training, with
         # train.trip_ref_spread) off it, so that the policy meets SOCs off the line.
         self.trip_ref_start = np.full(n_runs, np.nan)
-        # reward.soc_integral, env.observe_soc_integral: each run's integral J of (reference -
-        # SOC) over the share of the trip driven, to the sample it is at.
-        self.uses_integral = bool(self.reward.integral_gain) or self.obs.soc_integral
+        # Each run's integral J of (reference - SOC) over the share of the trip driven, to the
+        # sample it is at: kept on every trip (reward.soc_integral prices it, observe_soc_integral
+        # shows it, and A-ECMS runs other trip rewards on these runs).
         if self.obs.soc_integral and not self.reward.trip:
             raise HevRlError("env.observe_soc_integral=true is the integral of the SOC's distance "
                              "from the trip line: it needs reward.soc_ref=trip")
@@ -496,7 +496,7 @@ class _Runs:
             soc_ref = np.array([self.trip_reference(b, int(self.index[b]))
                                 for b in range(self.n_runs)])[runs]
         demand = self._next_demand_kw()[runs] if self.reward.baseline_veh is not None else None
-        integral = self.soc_integral[runs].copy() if self.reward.integral_gain else None
+        integral = self.soc_integral[runs].copy() if self.reward.trip else None
         return soc_ref, demand, integral
 
     def equivalence(self, reward: Any = None) -> np.ndarray:
@@ -506,8 +506,6 @@ class _Runs:
         runs = np.arange(self.n_runs)
         prev = np.array([self.traces[b][self.index[b]] for b in runs])
         soc_ref, _, integral = self._reward_inputs(runs)
-        if reward.integral_gain and integral is None:  # another reward than the env's own
-            integral = self.soc_integral.copy()
         return reward.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], integral)
 
     def greedy_actions(self, candidates: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -554,7 +552,7 @@ class _Runs:
             self.index[b] += 1
             self.traces[b][self.index[b]] = rows[b]
             truncated[b] = self.index[b] == len(self.cycles[b]) - 1
-            if self.uses_integral:
+            if self.reward.trip:
                 self._integrate(b)
         return (self.reward(prev, rows, mps, dt, soc_ref, step_kw, soc_integral=integral),
                 truncated, share)

@@ -51,14 +51,23 @@ def test_each_episode_starts_its_integral_at_zero():
     assert env.runs.soc_integral[0] == 0.0 and obs[-1] == 0.0
 
 
-def test_off_it_leaves_the_reward_and_the_observation_as_without_it():
-    """soc_integral 0 and the feature off: the proportional reward of before, to the bit."""
-    on = _env("reward.soc_integral=0", "env.observe_soc_integral=false")
-    assert on.observation_space.shape == (9,) and not on.runs.uses_integral
-    on.reset(seed=0)
-    for _ in range(300):
-        on.step(np.array([0.2]))
-    assert on.runs.soc_integral[0] == 0.0
+def test_off_it_leaves_the_reward_and_the_observation_as_without_it(monkeypatch):
+    """soc_integral 0 and the feature off: the proportional reward of before, to the bit (the
+    same rewards as with an integral that never moves), and the observation without it."""
+    def rewards(env):
+        env.reset(seed=0)
+        return [env.step(np.array([u]))[1] for u in np.linspace(-1, 1, 300)]
+
+    off = _env("reward.soc_integral=0", "env.observe_soc_integral=false")
+    assert off.observation_space.shape == (9,)
+    tracked = rewards(off)
+    assert abs(off.runs.soc_integral[0]) > 1e-4  # kept on every trip, priced here at 0
+    monkeypatch.setattr(type(off.runs), "_integrate", lambda self, b: None)
+    assert rewards(_env("reward.soc_integral=0", "env.observe_soc_integral=false")) == tracked
+    monkeypatch.undo()
+    # and priced at 10 the same integral moves them
+    on = _env("env.observe_soc_integral=false")
+    assert rewards(on) != tracked
 
 
 def test_the_phases_of_wltp_c3_are_crops_of_fastsims_trace():

@@ -10,16 +10,10 @@ from typing import Any
 import numpy as np
 
 from hev_rl.errors import HevRlError
-from hev_rl.sim.cycle import Cycle, join_cycles, load_cycle, validate_trace
+from hev_rl.sim.cycle import Cycle, crop_cycle, join_cycles, load_cycle, validate_trace
 
 # Cycles one after another (a trip); kept under its old name for the generator's callers.
 concat_cycles = join_cycles
-
-
-def crop_cycle(cyc: Cycle, start: int, stop: int) -> Cycle:
-    """Samples [start, stop) of a cycle, with its time shifted to start at 0."""
-    return Cycle(f"{cyc.name}[{start}:{stop}]", cyc.time_s[start:stop] - cyc.time_s[start],
-                 cyc.speed_mps[start:stop], cyc.grade[start:stop])
 
 
 def add_speed_noise(cyc: Cycle, std_mps: float, smoothing: int, rng: np.random.Generator) -> Cycle:

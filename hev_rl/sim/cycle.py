@@ -412,19 +412,26 @@ def cycle_from_config(cfg) -> Cycle:
     return base if repeat is None else repeat_cycle(base, check_repeat(repeat))
 
 
+def crop_cycle(cyc: Cycle, start: int, stop: int, name: str | None = None) -> Cycle:
+    """Samples [start, stop) of a cycle, with its time shifted to start at 0 (named
+    `name[start:stop]` unless given a name)."""
+    return Cycle(name or f"{cyc.name}[{start}:{stop}]", cyc.time_s[start:stop] - cyc.time_s[start],
+                 cyc.speed_mps[start:stop], cyc.grade[start:stop])
+
+
 def crop_seconds(cyc: Cycle, window: Any, name: str) -> Cycle:
-    """The samples of `cyc` from time t0 to t1 (both included; `window` = [t0, t1] in s), its
-    time shifted to start at 0: a phase of a cycle (cycle.crop_s)."""
+    """The samples of `cyc` from time t0 to t1 (both included; `window` = [t0, t1] in s): a phase
+    of a cycle (cycle.crop_s)."""
     try:
         t0, t1 = (float(t) for t in window)
     except (TypeError, ValueError):
         raise HevRlError(f"cycle.crop_s={window!r}: must be [start_s, end_s]") from None
-    keep = (cyc.time_s >= t0) & (cyc.time_s <= t1)
-    if not (0 <= t0 < t1) or keep.sum() < 2:
+    start = int(np.searchsorted(cyc.time_s, t0, side="left"))
+    stop = int(np.searchsorted(cyc.time_s, t1, side="right"))
+    if not (0 <= t0 < t1) or stop - start < 2:
         raise HevRlError(f"cycle.crop_s={window!r}: must be [start_s, end_s] with 0 <= start_s "
                          f"< end_s, within {cyc.name}'s 0-{cyc.time_s[-1]:g} s")
-    return Cycle(name, cyc.time_s[keep] - cyc.time_s[keep][0], cyc.speed_mps[keep],
-                 cyc.grade[keep])
+    return crop_cycle(cyc, start, stop, name)
 
 
 def _base_cycle_from_config(cfg) -> Cycle:
