@@ -230,7 +230,9 @@ def transfer(
                          f"separated by commas, e.g. --cycles {','.join(PAPER_TRANSFER_CYCLES)}")
     run_dir = run or latest_run()
     frame, results = run_transfer(run_dir, names, optimal=optimal)
-    typer.echo(format_table(frame.to_dict("records"), list(frame.columns)))
+    # q_std stays in transfer.csv: the spread does not predict the loss (docs/ablations.md)
+    shown = [c for c in frame.columns if c != "q_std"]
+    typer.echo(format_table(frame.to_dict("records"), shown))
     for per_cycle in results.values():
         note = balance_note(per_cycle["dp"]) if "dp" in per_cycle else None
         if note:

@@ -289,32 +289,29 @@ def fit_equivalence_factor(veh: Vehicle, cyc: Cycle, init_soc: float, soc_ref: f
     return float(s0)
 
 
+def check_fixed_reference(cfg: Mapping[str, Any]) -> None:
+    """A fitted or calibrated equivalence factor holds the SOC at a fixed reference."""
+    if cfg["soc_ref"] == "trip":
+        raise HevRlError(f"reward.equivalence_factor={cfg['equivalence_factor']} holds the SOC "
+                         "at a fixed soc_ref (cs or a number); with soc_ref=trip give auto or a "
+                         "number")
+
+
 def resolve_equivalence_factor(veh: Vehicle, cyc: Cycle, reward_cfg: Mapping[str, Any],
                                init_soc: float, cs_soc_margin: float) -> dict[str, Any]:
     """`reward_cfg` with equivalence_factor "fit" replaced by its value on `cyc` from `init_soc`
-    (rounded to 1e-4), or "aecms" by causal adaptive ECMS's calibration for the vehicle (its
-    s0, k and kinetic share, chosen on WLTP-C3 and crops of it: hev_rl/optimal/aecms.py), so
-    that the reward is the cost A-ECMS takes the argmin of; other configs are returned as they
-    are."""
+    (rounded to 1e-4); other configs are returned as they are. "aecms" (causal adaptive ECMS's
+    calibration) is resolved above the env's core, by `hev_rl.optimal.aecms.with_calibrated_factor`
+    (the env does it), since the calibration itself runs on that core."""
     cfg = dict(reward_cfg)
     if reward_type(cfg) != "equivalent_fuel" or cfg.get("equivalence_factor") not in ("fit",
                                                                                        "aecms"):
         return cfg
     soc_ref = cfg["soc_ref"]
-    if soc_ref == "trip":
-        raise HevRlError(f"reward.equivalence_factor={cfg['equivalence_factor']} holds the SOC "
-                         "at a fixed soc_ref (cs or a number); with soc_ref=trip give auto or a "
-                         "number")
+    check_fixed_reference(cfg)
     if cfg["equivalence_factor"] == "aecms":
-        from hev_rl.optimal.aecms import calibration
-
-        if soc_ref != "cs":
-            raise HevRlError("reward.equivalence_factor=aecms is A-ECMS's charge-sustaining "
-                             "calibration: it needs reward.soc_ref=cs")
-        calib = calibration(veh, trip=False)
-        cfg.update(equivalence_factor=calib.equivalence_factor, equivalence_factor_scale=1.0,
-                   soc_feedback=calib.soc_feedback, soc_ref_kinetic=calib.soc_ref_kinetic)
-        return cfg
+        raise HevRlError("reward.equivalence_factor=aecms must be resolved first: "
+                         "hev_rl.optimal.aecms.with_calibrated_factor(vehicle, reward_cfg)")
     soc_ref = cs_start_soc(veh, float(cs_soc_margin)) if soc_ref == "cs" else _number(
         "soc_ref", soc_ref)
     feedback = _number("soc_feedback", cfg["soc_feedback"])

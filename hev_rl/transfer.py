@@ -35,7 +35,11 @@ from hev_rl.simulate import resolve_cycle, simulate
 TRACE_SLACK_MPS = 0.1
 CHECKPOINTS = {"rl_episode_1": "episode_1.pt", "rl_final": "final.pt"}
 COLUMNS = ["cycle", "strategy", "total_kwh", "fuel_kwh", "ess_kwh", "init_soc", "final_soc",
-           "max_speed_miss_mps", "soc_corrected_fuel_kwh"]
+           "max_speed_miss_mps", "soc_corrected_fuel_kwh", "q_std"]
+# DP, ECMS and A-ECMS depend on the vehicle, the cycle and the start only, not on the run: kept
+# per process, so that transfer over many seeds of one vehicle solves each cycle once.
+_REFERENCES: dict[tuple, Result] = {}
+_REFERENCES_MAX = 128
 
 
 def latest_run(root: Path = runs.OUTPUT_ROOT / "train") -> Path:
@@ -90,28 +94,55 @@ def open_run(run_dir: Path) -> TrainedRun:
     return TrainedRun(run_dir, cfg, vehicle_from_config(cfg.vehicle), cycle_from_config(cfg.cycle))
 
 
-def evaluate_strategies(run: TrainedRun, cyc: Cycle, optimal: bool = False) -> dict[str, Result]:
-    """Every strategy on one cycle, from the run's start SOC."""
+def _reference_key(veh: Vehicle, cyc: Cycle, init_soc: float | None, method: str) -> tuple:
+    import hashlib
+    import json
+
+    digest = hashlib.sha256(json.dumps(dict(veh.params), sort_keys=True, default=str).encode())
+    for array in (cyc.time_s, cyc.speed_mps, cyc.grade):
+        digest.update(np.ascontiguousarray(array, dtype=np.float64).tobytes())
+    return digest.hexdigest(), cyc.name, init_soc, method
+
+
+def reference(veh: Vehicle, cyc: Cycle, method: str, init_soc: float | None) -> Result:
+    """`hev_rl.optimal.optimal` (method dp, ecms or aecms), solved once per process for a
+    vehicle's inputs, a cycle's trace and a start."""
+    from hev_rl.optimal import optimal as solve
+
+    key = _reference_key(veh, cyc, init_soc, method)
+    if key not in _REFERENCES:
+        if len(_REFERENCES) >= _REFERENCES_MAX:
+            _REFERENCES.pop(next(iter(_REFERENCES)))
+        _REFERENCES[key] = solve(veh, cyc, method=method, init_soc=init_soc)
+    return _REFERENCES[key]
+
+
+def evaluate_strategies(run: TrainedRun, cyc: Cycle, optimal: bool = False
+                        ) -> tuple[dict[str, Result], dict[str, float]]:
+    """Every strategy on one cycle, from the run's start SOC; and for each RL checkpoint the
+    critic's MC-dropout spread of Q along its trajectory (mean over the steps, reward units)."""
     init_soc = run.init_soc(cyc)
     results = {"rule": simulate(run.vehicle, cyc, "rule", init_soc=init_soc)}
+    q_std = {}
     for label, checkpoint in CHECKPOINTS.items():
         if (run.run_dir / "checkpoints" / checkpoint).is_file():
-            results[label] = evaluate_policy(run.policy(checkpoint), run.vehicle, cyc,
-                                             run.env_cfg, run.reward_cfg, label).result
+            ev = evaluate_policy(run.policy(checkpoint), run.vehicle, cyc, run.env_cfg,
+                                 run.reward_cfg, label)
+            results[label], q_std[label] = ev.result, ev.q_std
     if optimal:
-        from hev_rl.optimal import optimal as solve
-
         charge_sustaining = run.cfg.env.init_soc is not None
         for method in ("dp", "ecms", "aecms"):
-            results[method] = solve(run.vehicle, cyc, method=method,
-                                    init_soc=init_soc if charge_sustaining else None)
-    return results
+            results[method] = reference(run.vehicle, cyc, method,
+                                        init_soc if charge_sustaining else None)
+    return results, q_std
 
 
-def transfer(run_dir: Path, cycles: Sequence[str], optimal: bool = False
+def transfer(run_dir: Path, cycles: Sequence[str], optimal: bool = False, figures: bool = True
              ) -> tuple[pd.DataFrame, dict[str, dict[str, Result]]]:
-    """Evaluate on the training cycle and `cycles`; write transfer.csv and transfer.png, and with
-    `optimal` strategies_<cycle>.png (SOC and engine operating points of rule, RL, DP, ECMS)."""
+    """Evaluate on the training cycle and `cycles`; write transfer.csv and (unless `figures` is
+    false) transfer.png, and with `optimal` strategies_<cycle>.png (SOC and engine operating
+    points of rule, RL, DP, ECMS). transfer.csv's q_std is the RL checkpoints' MC-dropout spread
+    of Q along their trajectory (empty for the other strategies)."""
     run = open_run(run_dir)
     targets: dict[str, Cycle] = {run.cycle.name: run.cycle}
     for name in cycles:
@@ -120,10 +151,11 @@ def transfer(run_dir: Path, cycles: Sequence[str], optimal: bool = False
     all_results: dict[str, dict[str, Result]] = {}
     rows = []
     for name, cyc in targets.items():
-        all_results[name] = evaluate_strategies(run, cyc, optimal)
+        all_results[name], q_std = evaluate_strategies(run, cyc, optimal)
         for strategy, res in all_results[name].items():
             rows.append({"cycle": name, "strategy": strategy,
-                         **{k: res.metrics[k] for k in COLUMNS[2:]}})
+                         **{k: res.metrics[k] for k in COLUMNS[2:-1]},
+                         "q_std": q_std.get(strategy, np.nan)})
     frame = pd.DataFrame(rows, columns=COLUMNS)
     charge_sustaining = run.cfg.env.init_soc is not None
     if optimal:
@@ -131,6 +163,8 @@ def transfer(run_dir: Path, cycles: Sequence[str], optimal: bool = False
         if not charge_sustaining:
             frame = add_utility_factor_fuel(frame, run, targets, all_results)
     runs.write_frame(run.run_dir / "transfer.csv", frame)
+    if not figures:
+        return frame, all_results
     from hev_rl.report import plot_transfer, plot_trip
 
     runs.save_figure(plot_transfer(all_results, f"{run.vehicle.scenario_name}: trained on "
@@ -197,7 +231,7 @@ def add_utility_factor_fuel(frame: pd.DataFrame, run: TrainedRun, targets: dict[
     for name, cyc in targets.items():
         tail = cs_fuel_kwh_per_km(run, cyc)
         prefixes = [cyc.first_parts(k) for k in range(1, len(cyc.part_ends))]
-        shorter = [evaluate_strategies(run, prefix, optimal=True) for prefix in prefixes]
+        shorter = [evaluate_strategies(run, prefix, optimal=True)[0] for prefix in prefixes]
         lengths_km = [p.distance_km for p in prefixes] + [cyc.distance_km]
         for strategy, res in results[name].items():
             fuel_kwh = [r[strategy].fuel_kwh for r in shorter] + [res.fuel_kwh]

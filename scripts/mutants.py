@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-COPIED = ("hev_rl", "conf", "tests", "pyproject.toml")
+COPIED = ("hev_rl", "conf", "tests", "scripts", "pyproject.toml")
 
 
 @dataclass(frozen=True)
@@ -179,7 +179,7 @@ MUTANTS = [
     Mutant("baseline_unpriced", "hev_rl/reward.py",
            "equivalent_kw - price * electric_battery_kw", "equivalent_kw - electric_battery_kw",
            ("tests/test_trip_experiment.py",), "the baseline's battery kW not priced at s"),
-    Mutant("baseline_next_step_demand", "hev_rl/env.py",
+    Mutant("baseline_next_step_demand", "hev_rl/batch.py",
            "demand = self._next_demand_kw()[runs] if self.reward.baseline_veh is not None else None",
            "demand = np.array([self.demand_kw[b][min(self.index[b] + 2, len(self.demand_kw[b])"
            " - 1)] for b in range(self.n_runs)])[runs]", ("tests/test_trip_experiment.py",),
@@ -193,23 +193,23 @@ MUTANTS = [
            "s = s + self.integral_gain * np.asarray(soc_integral) / self.soc_window",
            "s = s - self.integral_gain * np.asarray(soc_integral) / self.soc_window",
            ("tests/test_trip_experiment.py",), "the integral pushing s the wrong way"),
-    Mutant("integral_at_the_steps_start", "hev_rl/env.py",
+    Mutant("integral_at_the_steps_start", "hev_rl/batch.py",
            "shortfall = self.trip_reference(b, i) - self.traces[b][i][P.SOC]",
            "shortfall = self.trip_reference(b, i - 1) - self.traces[b][i - 1][P.SOC]",
            ("tests/test_trip_experiment.py",), "the integral summing each step's start"),
-    Mutant("integral_never_reset", "hev_rl/env.py",
+    Mutant("integral_never_reset", "hev_rl/batch.py",
            "        self.index[b] = 0\n        self.soc_integral[b] = 0.0\n",
            "        self.index[b] = 0\n", ("tests/test_trip_integral.py",),
            "an episode starting with the last one's integral"),
-    Mutant("integral_not_restored", "hev_rl/env.py",
+    Mutant("integral_not_restored", "hev_rl/batch.py",
            'self.soc_integral[b] = float(state.get("soc_integral", 0.0))',
            "self.soc_integral[b] = 0.0", ("tests/test_trip_integral.py",),
            "a run resumed mid-trip with its integral lost"),
-    Mutant("trip_line_start_not_restored", "hev_rl/env.py",
+    Mutant("trip_line_start_not_restored", "hev_rl/batch.py",
            'self.trip_ref_start[b] = float(state.get("trip_ref_start", self.traces[b][0][P.SOC]))',
            "self.trip_ref_start[b] = float(self.traces[b][0][P.SOC])",
            ("tests/test_trip_integral.py",), "a run resumed mid-trip on a line without its offset"),
-    Mutant("integral_feature_sign", "hev_rl/env.py",
+    Mutant("integral_feature_sign", "hev_rl/batch.py",
            "features.append(-self.soc_integral[b] / self.obs.soc_band_halfwidth)",
            "features.append(self.soc_integral[b] / self.obs.soc_band_halfwidth)",
            ("tests/test_trip_experiment.py",), "the feature of the wrong sign"),
@@ -298,7 +298,7 @@ MUTANTS = [
            "discount = self.gamma if batch.discount is None else torch.as_tensor(batch.discount)",
            "discount = self.gamma", ("tests/test_nstep.py",),
            "the critic's target at gamma whatever each transition's own discount"),
-    Mutant("residual_correction_ignored", "hev_rl/env.py",
+    Mutant("residual_correction_ignored", "hev_rl/batch.py",
            "self.equivalence() + self.residual_s_range * correction)",
            "self.equivalence())", ("tests/test_nstep.py",),
            "the residual policy's u not reaching A-ECMS's s"),
@@ -310,6 +310,34 @@ MUTANTS = [
            "grad = self.grad if grads is self.grad_views else flat_gradient(grads)",
            "grad = self.grad", LEARNER,
            "Adam stepping on its own buffer when handed other gradients (autograd's)"),
+    # --- issue 28: transfer's references and spread, the env's A-ECMS cost, the ablation ---
+    Mutant("reference_key_ignores_the_trace", "hev_rl/transfer.py",
+           "for array in (cyc.time_s, cyc.speed_mps, cyc.grade):", "for array in ():",
+           ("tests/test_transfer.py",), "a DP of another trace reused for a cycle of its name"),
+    Mutant("spread_of_the_final_policy_everywhere", "hev_rl/transfer.py",
+           '"q_std": q_std.get(strategy, np.nan)', '"q_std": q_std.get("rl_final", np.nan)',
+           ("tests/test_transfer.py",), "one checkpoint's spread written for every strategy"),
+    Mutant("aecms_cost_not_resolved", "hev_rl/env.py",
+           "self.runs = Runs(veh, resolve_cycle(cycle), env_cfg, resolved_reward(veh, reward_cfg), 1,",
+           "self.runs = Runs(veh, resolve_cycle(cycle), env_cfg, reward_cfg, 1,",
+           ("tests/test_aecms.py",), "experiment=cs_residual's reward reaching the core unresolved"),
+    Mutant("aecms_cost_keeps_the_presets_k", "hev_rl/optimal/aecms.py",
+           "               soc_feedback=calib.soc_feedback, soc_ref_kinetic=calib.soc_ref_kinetic)\n"
+           "    return cfg",
+           "               soc_ref_kinetic=calib.soc_ref_kinetic)\n    return cfg",
+           ("tests/test_aecms.py",), "A-ECMS's cost with the preset's k instead of its own"),
+    Mutant("ablation_verdict_inverted", "scripts/ablate.py",
+           'return "supported" if (low > 0) == (sign > 0) else "reversed"',
+           'return "supported" if (low > 0) != (sign > 0) else "reversed"',
+           ("tests/test_ablate.py",), "a claim read against its sign"),
+    Mutant("ablation_scores_the_training_cycle", "scripts/ablate.py",
+           "    chosen = cells[cells.scored == scored]", "    chosen = cells",
+           ("tests/test_ablate.py",), "the training cycle counted among the transfer cycles"),
+    Mutant("ablation_unpaired", "scripts/ablate.py",
+           'diff = strata(shares[variant] - shares["lead"])',
+           'diff = strata(shares[variant] - shares["lead"].sample(frac=1, random_state=1)'
+           '.to_numpy())',
+           ("tests/test_ablate.py",), "the variant's runs set against other runs of the lead"),
 ]
 
 

@@ -110,3 +110,40 @@ def test_the_calibration_reads_the_training_cycle_and_crops_of_it_only(quick_aec
                 soc_feedback=calib.soc_feedback, soc_ref_kinetic=calib.soc_ref_kinetic)
     traces = run_greedy(veh, wltp, env_cfg, [cfg], [np.zeros(1)], candidate_actions(41))[0]
     assert traces[-1, P.SOC] - traces[0, P.SOC] == pytest.approx(calib.fit_d_soc, abs=1e-12)
+
+
+def test_the_residual_presets_reward_is_a_ecms_calibrated_cost(quick_aecms, tmp_path,
+                                                                monkeypatch):
+    """`reward.equivalence_factor=aecms` (experiment=cs_residual) reaches the env's core as the
+    calibration's numbers, for the env and its vector form alike; the core given it unresolved
+    says so in one line."""
+    from omegaconf import OmegaConf
+
+    from hev_rl.batch import Runs
+    from hev_rl.config import compose
+    from hev_rl.env import PowerSplitVectorEnv
+    from hev_rl.errors import HevRlError
+    from hev_rl.optimal import aecms
+    from hev_rl.optimal.aecms import calibration
+
+    monkeypatch.setenv("HEV_RL_CACHE", str(tmp_path))
+    cfg = compose("train", ["experiment=cs_residual"])
+    env_cfg, reward_cfg = (OmegaConf.to_container(cfg.env), OmegaConf.to_container(cfg.reward))
+    assert reward_cfg["equivalence_factor"] == "aecms"
+    # a calibration grid off the preset's own k and kinetic share, so that each must be taken
+    grid = {**quick_aecms, "soc_feedback_grid": [reward_cfg["soc_feedback"] + 7.0],
+            "soc_ref_kinetic_grid": [reward_cfg["soc_ref_kinetic"] + 0.1]}
+    monkeypatch.setattr(aecms, "aecms_settings", lambda: grid)
+    veh, head = resolve_vehicle("prius"), _head(120)
+    calib = calibration(veh, trip=False)
+    assert calib.soc_feedback != reward_cfg["soc_feedback"]
+    assert calib.soc_ref_kinetic != reward_cfg["soc_ref_kinetic"]
+    for env in (PowerSplitEnv(veh, head, env_cfg, reward_cfg),
+                PowerSplitVectorEnv(2, veh, head, env_cfg, reward_cfg)):
+        coeffs = env.runs.reward.coeffs
+        assert coeffs["equivalence_factor"] == calib.equivalence_factor
+        assert coeffs["soc_feedback"] == calib.soc_feedback
+        assert coeffs["soc_ref_kinetic"] == calib.soc_ref_kinetic
+        assert coeffs["equivalence_factor_scale"] == 1.0
+    with pytest.raises(HevRlError, match="must be resolved first"):
+        Runs(veh, head, env_cfg, reward_cfg, 1, None)

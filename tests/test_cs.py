@@ -277,14 +277,14 @@ def test_an_engine_off_actor_still_explores_engine_on_across_the_cycle(tmp_path,
     noise of 0.3 around -1 never reaches u > 0)."""
     import hev_rl.train as training
     from hev_rl.agent.ddpg import DDPG
-    from hev_rl.env import _Runs
+    from hev_rl.batch import Runs
 
     monkeypatch.setattr(DDPG, "act", lambda self, obs: np.full((1, 1), -1.0))
     # The actor stays where it is: what is tested is what the loop does around it.
     monkeypatch.setattr(DDPG, "update", lambda self, batch, progress=0.0: {"td_error": np.ones(len(batch.index))})
     chosen: list[float] = []   # the training loop's actions (evaluation steps also call step)
     taken: list[tuple[int, float]] = []
-    explore, step = training.exploration_action, _Runs.step
+    explore, step = training.exploration_action, Runs.step
 
     def spy_explore(*args, **kwargs):
         chosen.append(float(explore(*args, **kwargs)[0]))
@@ -296,7 +296,7 @@ def test_an_engine_off_actor_still_explores_engine_on_across_the_cycle(tmp_path,
         return step(self, u)
 
     monkeypatch.setattr(training, "exploration_action", spy_explore)
-    monkeypatch.setattr(_Runs, "step", spy_step)
+    monkeypatch.setattr(Runs, "step", spy_step)
     cfg = _cs_cfg("cycle=udds", "train.episodes=1", "agent.learning_starts=0",
                   "agent.batch_size=32", f"run_dir={tmp_path / 'run'}", "train.progress=false")
     training.train(cfg)

@@ -154,3 +154,47 @@ def test_transfer_on_a_trip_weights_fuel_by_the_utility_factor_and_draws_the_tri
         assert truncated == pytest.approx(100 * cs_rate * (1 - share), rel=1e-12)
         assert rows.loc["rule", "uf_fuel_kwh_per_100km"] == pytest.approx(truncated, rel=1e-12)
     assert (run / f"trip_{trip.name}.png").is_file()
+
+
+def test_the_critics_spread_is_the_evaluations_and_only_the_policies(trained):
+    """transfer.csv's q_std is the MC-dropout spread that the deterministic evaluation of each
+    checkpoint measured along its own trajectory; the rule has none."""
+    from hev_rl.evaluate import evaluate_policy
+    from hev_rl.transfer import open_run, transfer
+
+    run_dir, others = trained
+    frame, _ = transfer(run_dir, [str(others[0])], figures=False)
+    run = open_run(run_dir)
+    for label, checkpoint in (("rl_episode_1", "episode_1.pt"), ("rl_final", "final.pt")):
+        ev = evaluate_policy(run.policy(checkpoint), run.vehicle, run.cycle, run.env_cfg,
+                             run.reward_cfg)
+        row = frame[(frame.cycle == run.cycle.name) & (frame.strategy == label)]
+        assert row.q_std.iloc[0] == pytest.approx(ev.q_std) and ev.q_std > 0
+    assert frame[frame.strategy == "rule"].q_std.isna().all()
+
+
+def test_references_are_solved_once_per_vehicle_cycle_and_start(monkeypatch):
+    """DP, ECMS and A-ECMS depend on the vehicle's inputs, the cycle's trace and the start only:
+    transfer over many runs of one vehicle solves each once, and anything else solves anew."""
+    from hev_rl import optimal as optimal_module
+    from hev_rl import transfer as transfer_module
+    from hev_rl.sim.cycle import crop_cycle
+    from hev_rl.simulate import resolve_cycle, resolve_vehicle
+
+    calls = []
+    real = optimal_module.optimal
+    monkeypatch.setattr(optimal_module, "optimal",
+                        lambda *a, **k: calls.append(a) or real(*a, **k))
+    monkeypatch.setattr(transfer_module, "_REFERENCES", {})
+    prius, udds = resolve_vehicle("prius"), resolve_cycle("udds")
+    cyc = crop_cycle(udds, 0, 120, name="piece")
+    first = transfer_module.reference(prius, cyc, "ecms", 0.3)
+    assert transfer_module.reference(resolve_vehicle("prius"), crop_cycle(udds, 0, 120, "piece"),
+                                     "ecms", 0.3) is first
+    assert len(calls) == 1
+    other_trace = crop_cycle(udds, 20, 140, name="piece")       # the same name, another trace
+    transfer_module.reference(prius, other_trace, "ecms", 0.3)
+    transfer_module.reference(prius, cyc, "ecms", 0.32)           # another start
+    transfer_module.reference(resolve_vehicle("sonata"), cyc, "ecms", 0.3)
+    transfer_module.reference(prius, cyc, "dp", 0.3)              # another method
+    assert len(calls) == 5

@@ -4,7 +4,7 @@
 # model is inside the policy at run time. `hev-rl train experiment=cs_residual vehicle=V seed=S`.
 # Over experiment=cs. Every value below was measured on the Prius and the Sonata, seed 0, on
 # WLTP-C3 and five generated variants of it (crops with speed noise, time-compressed crops):
-# validation data, no benchmark cycle (docs/charge_sustaining.md, "The residual policy").
+# validation data, no benchmark cycle (docs/charge_sustaining.md, "What was tried to learn beyond one step").
 defaults:
   - cs
 

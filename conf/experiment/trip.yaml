@@ -92,7 +92,7 @@ reward:
   # of the whole price of the demand, 0-150. At a 0.5 kW step an engine step costs 0.3 units more
   # than the electric one, below the error of a critic fitting the whole price; with this the
   # i3's policies burn DP's fuel in 5 of 6 cells (2 of 6 without), 29 of 30 cells in all (26
-  # without): scripts/results/bench_trips_round5.txt, docs/trips.md (fifth round).
+  # without; git show 05b6e7d:scripts/results/bench_trips_round5.txt), docs/trips.md.
   electric_baseline: true
 
 agent:
@@ -106,7 +106,7 @@ agent:
   # engine-on side of the switch (i3 s0, mixed trip: one 1 kW step, 0.83 Wh over DP) where the
   # critic ranked off 1.5 units better. With it 30 of 30 cells, 25 without on the same machine;
   # 16 of the 18 Prius, C-Max and Sonata cells 0.01-1.1 points of DP nearer it, two 0.25 and
-  # 0.52 further (bench_trips.txt, bench_trips_noswitch.txt, docs/trips.md, sixth round).
+  # 0.52 further (git show 05b6e7d:scripts/results/bench_trips_noswitch.txt, docs/trips.md).
   switch_action: -1.0
   # One WLTP-C3 of uniform actions before learning, so the critic sees engine-on everywhere.
   learning_starts: 1800

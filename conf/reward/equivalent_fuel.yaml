@@ -53,7 +53,7 @@ a2_per_mps: 0.0
 # all-electric step would take, from the step's cycle power): a function of the state alone, so
 # every step's best action is unchanged, and the one-step critic fits only what the split changes
 # instead of the whole price of the demand. Needs agent.gamma 0 (with gamma > 0 a state-only term
-# moves the optimum). Measured (docs/trips.md, fifth round): experiment=trip 29 of 30 cells (26
+# moves the optimum). Measured (docs/trips.md, the preset table): experiment=trip 29 of 30 cells (26
 # without), on there; experiment=cs, Prius seeds 0-2, no gain (WLTP-C3 97.9 against 98.2 % of DP).
 electric_baseline: false
 # What the baseline prices the electric drive at: "step", the step's own s (with its SOC

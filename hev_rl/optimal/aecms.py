@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from hev_rl.errors import HevRlError
+from hev_rl.optimal.argmin import aecms_settings, candidate_actions  # noqa: F401 (re-exported)
 from hev_rl.sim.cycle import Cycle
 from hev_rl.sim.run import Result, result_from_traces
 from hev_rl.sim.vehicle import Vehicle
@@ -71,16 +72,6 @@ class Calibration:
         return asdict(self)
 
 
-def aecms_settings() -> Mapping[str, Any]:
-    """conf/optimal.yaml's `aecms` section."""
-    from omegaconf import OmegaConf
-
-    from hev_rl.config import conf_dir
-
-    cfg = OmegaConf.to_container(OmegaConf.load(conf_dir() / "optimal.yaml"), resolve=True)
-    return cfg["aecms"]
-
-
 def preset_configs(trip: bool) -> tuple[dict[str, Any], dict[str, Any]]:
     """The env and reward of the experiment preset A-ECMS runs in: experiment=cs (charge
     sustaining) or experiment=trip (from full on a trip)."""
@@ -93,14 +84,6 @@ def preset_configs(trip: bool) -> tuple[dict[str, Any], dict[str, Any]]:
             OmegaConf.to_container(cfg.reward, resolve=True))
 
 
-def candidate_actions(n: int) -> np.ndarray:
-    """u = -1 (engine off) and n - 1 engine powers evenly spaced up to fc_max_kw (the engine_kw
-    map: u x fc_max_kw), lowest first, so that ties go to engine off."""
-    if not (isinstance(n, int) and n >= 2):
-        raise HevRlError(f"aecms.candidates={n!r}: must be an integer >= 2")
-    return np.concatenate([[-1.0], np.linspace(1.0 / (n - 1), 1.0, n - 1)])
-
-
 def run_greedy(veh: Vehicle, cyc: Cycle, env_cfg: Mapping[str, Any],
                reward_cfgs: Sequence[Mapping[str, Any]], s_offsets: Sequence[np.ndarray],
                candidates: np.ndarray, init_soc: float | None = None,
@@ -109,11 +92,11 @@ def run_greedy(veh: Vehicle, cyc: Cycle, env_cfg: Mapping[str, Any],
     each reward config (its s0, k, kinetic share), one run per offset of its s. Returns traces
     (runs, T, N_SIGNALS), the runs in the order of the configs and their offsets; `shares`
     (runs, T), if given, receives the engine share each step applied (after the shield)."""
-    from hev_rl.env import _Runs
+    from hev_rl.batch import Runs
     from hev_rl.reward import make_reward, resolve_equivalence_factor
 
     sizes = [len(offsets) for offsets in s_offsets]
-    runs = _Runs(veh, cyc, env_cfg, reward_cfgs[0], int(sum(sizes)), None)
+    runs = Runs(veh, cyc, env_cfg, reward_cfgs[0], int(sum(sizes)), None)
     margin = float(runs.cfg["cs_soc_margin"])
     rewards = [make_reward(veh, resolve_equivalence_factor(veh, cyc, dict(r), runs.init_soc,
                                                            margin), margin)
@@ -186,9 +169,9 @@ def calibrate_cs(veh: Vehicle, settings: Mapping[str, Any] | None = None) -> Cal
                   equivalence_factor_scale=1.0) for k, kin in combos]
     coarse = np.linspace(float(settings["s0_low"]), float(settings["s0_high"]),
                          int(settings["s0_coarse_points"]))
-    from hev_rl.env import _Runs
+    from hev_rl.batch import Runs
 
-    start = _Runs(veh, cyc, env_cfg, cfgs[0], 1, None)
+    start = Runs(veh, cyc, env_cfg, cfgs[0], 1, None)
     init_soc, target = start.init_soc, float(start.reward.coeffs["soc_ref"])
 
     def goals(kin: float) -> dict[str, tuple[Any, float]]:
@@ -269,8 +252,8 @@ def calibrate_trip(veh: Vehicle, settings: Mapping[str, Any] | None = None) -> C
 
 
 # The code a calibration depends on: a cached one is used only while these files are unchanged.
-_SOURCES = ("optimal/aecms.py", "optimal/kernels.py", "env.py", "reward.py", "sim/physics.py",
-            "sim/augment.py", "sim/cycle.py", "sim/vehicle.py")
+_SOURCES = ("optimal/aecms.py", "optimal/argmin.py", "optimal/kernels.py", "batch.py",
+            "reward.py", "sim/physics.py", "sim/augment.py", "sim/cycle.py", "sim/vehicle.py")
 
 
 def cache_dir() -> Path:
@@ -325,6 +308,25 @@ def calibration(veh: Vehicle, trip: bool, settings: Mapping[str, Any] | None = N
     return _calibrated(_cache_key(veh, trip, settings), json.dumps(node, sort_keys=True,
                                                                     default=str),
                        bool(trip), json.dumps(settings, sort_keys=True))
+
+
+def with_calibrated_factor(veh: Vehicle, reward_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """`reward.equivalence_factor=aecms` resolved: the reward config with A-ECMS's calibrated s0,
+    k and kinetic share for `veh`, so that the reward is the cost A-ECMS takes the argmin of."""
+    from hev_rl.batch import _defaults
+    from hev_rl.reward import check_fixed_reference, reward_type
+
+    cfg = _defaults("reward", reward_cfg)
+    if reward_type(cfg) != "equivalent_fuel" or cfg.get("equivalence_factor") != "aecms":
+        return cfg
+    check_fixed_reference(cfg)
+    if cfg["soc_ref"] != "cs":
+        raise HevRlError("reward.equivalence_factor=aecms is A-ECMS's charge-sustaining "
+                         "calibration: it needs reward.soc_ref=cs")
+    calib = calibration(veh, trip=False)
+    cfg.update(equivalence_factor=calib.equivalence_factor, equivalence_factor_scale=1.0,
+               soc_feedback=calib.soc_feedback, soc_ref_kinetic=calib.soc_ref_kinetic)
+    return cfg
 
 
 def aecms_reward(calib: Calibration, reward_cfg: Mapping[str, Any]) -> dict[str, Any]:

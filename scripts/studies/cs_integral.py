@@ -21,13 +21,13 @@ INTEGRAL_TIME_S = 1800.0
 
 def greedy_with_integral(veh, cyc, env_cfg, reward_cfg, gains):
     """The A-ECMS runs of `reward_cfg` on `cyc`, one per gain, stepped together."""
-    from hev_rl.env import _Runs
+    from hev_rl.batch import Runs
     from hev_rl.optimal.aecms import candidate_actions
     from hev_rl.reward import make_reward, resolve_equivalence_factor
     from hev_rl.sim import physics as P
     from hev_rl.sim.run import result_from_traces
 
-    runs = _Runs(veh, cyc, env_cfg, reward_cfg, len(gains), None)
+    runs = Runs(veh, cyc, env_cfg, reward_cfg, len(gains), None)
     margin = float(runs.cfg["cs_soc_margin"])
     reward = make_reward(veh, resolve_equivalence_factor(veh, cyc, dict(reward_cfg),
                                                          runs.init_soc, margin), margin)
