@@ -141,6 +141,7 @@ def test_summary_pairs_runs_and_leaves_the_training_cycle_out(ablate):
     assert table.loc["aecms (no training)", "mean_share_pct"] == pytest.approx(99.0)
 
 
+@pytest.mark.slow  # 14 s: two trainings, DP and A-ECMS; .ci/run runs the slow tier too
 def test_one_variant_trains_transfers_and_reports_end_to_end(ablate, tmp_path, quick_aecms):
     out, results = tmp_path / "ablate", tmp_path / "results"
     ablate.main(["--vehicles", "prius", "--seeds", "0", "--variants", "lead,uniform_replay",
