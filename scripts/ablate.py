@@ -56,7 +56,7 @@ CONVERGED_WITHIN = 0.01   # "come within 1 % of the run's final result"
 
 
 def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--experiment", default="cs", help="the lead agent's preset (default cs)")
     parser.add_argument("--variants", default=",".join(VARIANTS),
@@ -451,4 +451,11 @@ def main(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from hev_rl.errors import HevRlError
+
+    try:
+        main(sys.argv[1:])
+    except HevRlError as exc:  # bad input: one line, nothing written
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)

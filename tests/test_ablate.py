@@ -169,3 +169,16 @@ def test_one_variant_trains_transfers_and_reports_end_to_end(ablate, tmp_path, q
                  "--results", str(results), "--bootstrap-reps", "50", "cycle=wltp_c3_low",
                  "train.episodes=1", "agent.learning_starts=200"])
     assert (results / "ablate.txt").read_text().splitlines()[3:] == text.splitlines()[3:]
+
+
+def test_an_unknown_variant_is_one_line_and_writes_nothing(tmp_path):
+    import subprocess
+
+    out = tmp_path / "ablate"
+    done = subprocess.run([sys.executable, str(SCRIPT), "--variants", "lead,nope", "--vehicles",
+                           "prius", "--seeds", "0", "--out", str(out), "--results",
+                           str(tmp_path / "results")], capture_output=True, text=True)
+    assert done.returncode == 2
+    assert done.stderr.startswith("error: ") and "allowed: " in done.stderr
+    assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    assert not out.exists() and not (tmp_path / "results").exists()
