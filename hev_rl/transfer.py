@@ -95,10 +95,18 @@ def open_run(run_dir: Path) -> TrainedRun:
 
 
 def _reference_key(veh: Vehicle, cyc: Cycle, init_soc: float | None, method: str) -> tuple:
+    """Everything a reference depends on: the vehicle's inputs, the cycle's trace, the start,
+    the method and its settings (conf/optimal.yaml's, as read now)."""
     import hashlib
     import json
 
-    digest = hashlib.sha256(json.dumps(dict(veh.params), sort_keys=True, default=str).encode())
+    from hev_rl.optimal import aecms
+    from hev_rl.optimal.problem import default_settings
+
+    settings = {"grid": repr(default_settings()),
+                "aecms": aecms.aecms_settings() if method == "aecms" else None}
+    digest = hashlib.sha256(json.dumps([dict(veh.params), settings], sort_keys=True,
+                                       default=str).encode())
     for array in (cyc.time_s, cyc.speed_mps, cyc.grade):
         digest.update(np.ascontiguousarray(array, dtype=np.float64).tobytes())
     return digest.hexdigest(), cyc.name, init_soc, method

@@ -198,3 +198,9 @@ def test_references_are_solved_once_per_vehicle_cycle_and_start(monkeypatch):
     transfer_module.reference(resolve_vehicle("sonata"), cyc, "ecms", 0.3)
     transfer_module.reference(prius, cyc, "dp", 0.3)              # another method
     assert len(calls) == 5
+    from hev_rl.optimal import aecms
+
+    monkeypatch.setattr(aecms, "aecms_settings", lambda: {"other": "settings"})
+    key = transfer_module._reference_key(prius, cyc, 0.3, "aecms")
+    monkeypatch.setattr(aecms, "aecms_settings", lambda: {"yet another": "grid"})
+    assert transfer_module._reference_key(prius, cyc, 0.3, "aecms") != key   # A-ECMS's own
