@@ -450,12 +450,19 @@ def main(argv: list[str]) -> None:
     print(args.results / "ablate.txt")
 
 
-if __name__ == "__main__":
+def cli(argv: list[str]) -> int:
+    """main() with bad input (an unknown variant, a refused override) as one `error:` line and
+    exit status 2; nothing is written before every job has been checked."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from hev_rl.errors import HevRlError
 
     try:
-        main(sys.argv[1:])
-    except HevRlError as exc:  # bad input: one line, nothing written
+        main(argv)
+    except HevRlError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli(sys.argv[1:]))

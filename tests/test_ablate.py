@@ -66,10 +66,12 @@ def test_the_grid_composes_and_passes_the_sweeps_checks(ablate):
     jobs = expand([o for o in overrides if not o.startswith("hydra")])
     assert len(jobs) == len(ablate.VARIANTS) * 5 * 3
     assert len({" ".join(job) for job in jobs}) == len(jobs)
-    # composing is ~0.5 s a job: every variant on one vehicle, every vehicle on the lead
-    chosen = [job for job in jobs if "seed=0" in job
-              and ("vehicle=prius" in job or "+ablation=lead" in job)]
-    assert len(chosen) == len(ablate.VARIANTS) + 4
+    assert {o for job in jobs for o in job if o.startswith("vehicle=")} == {
+        f"vehicle={v}" for v in ("prius", "volt", "cmax", "i3", "sonata")}
+    # composing and checking is ~1 s a job: every variant once (the vehicles' own configs are
+    # checked by every other training test)
+    chosen = [job for job in jobs if "seed=0" in job and "vehicle=sonata" in job]
+    assert len(chosen) == len(ablate.VARIANTS)
     names = set()
     for job in chosen:
         cfg = compose("train", job)
@@ -171,14 +173,12 @@ def test_one_variant_trains_transfers_and_reports_end_to_end(ablate, tmp_path, q
     assert (results / "ablate.txt").read_text().splitlines()[3:] == text.splitlines()[3:]
 
 
-def test_an_unknown_variant_is_one_line_and_writes_nothing(tmp_path):
-    import subprocess
-
+def test_an_unknown_variant_is_one_line_and_writes_nothing(ablate, tmp_path, capsys):
     out = tmp_path / "ablate"
-    done = subprocess.run([sys.executable, str(SCRIPT), "--variants", "lead,nope", "--vehicles",
-                           "prius", "--seeds", "0", "--out", str(out), "--results",
-                           str(tmp_path / "results")], capture_output=True, text=True)
-    assert done.returncode == 2
-    assert done.stderr.startswith("error: ") and "allowed: " in done.stderr
-    assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    status = ablate.cli(["--variants", "lead,nope", "--vehicles", "prius", "--seeds", "0",
+                         "--out", str(out), "--results", str(tmp_path / "results")])
+    err = capsys.readouterr().err
+    assert status == 2
+    assert err.startswith("error: ") and "allowed: " in err and "nope" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not out.exists() and not (tmp_path / "results").exists()
