@@ -23,18 +23,15 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from hev_rl.batch import (  # noqa: F401  (the env's public names, kept importable from here)
-    ACTION_MAPS,
-    POLICIES,
-    SOC_OBSERVATIONS,
+# engine_kw_share, engine_share, observation_dim and ramp_ahead_floor_kw: the core's helpers that
+# callers import from the env, as before the core was split out
+from hev_rl.batch import (  # noqa: F401
     CycleSampler,
-    ObservationSpec,
     Runs,
     engine_kw_share,
     engine_share,
     observation_dim,
     ramp_ahead_floor_kw,
-    share_driven,
 )
 from hev_rl.errors import HevRlError
 from hev_rl.sim import physics as P

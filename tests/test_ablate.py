@@ -102,7 +102,7 @@ def test_verdict_reads_the_interval_and_the_claims_sign(ablate):
     assert ablate.verdict(0.1, 0.5, +1) == "supported"
 
 
-def _synthetic(variant_offset: float) -> tuple[pd.DataFrame, pd.DataFrame]:  # noqa: C901
+def _synthetic(variant_offset: float) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Cells of a lead and one variant whose every share is the lead's + offset; curves whose
     fuel reaches the final within 1 % at episode 3 (lead) and 5 (variant)."""
     rng = np.random.default_rng(0)
