@@ -1,0 +1,153 @@
+"""Would a charge-sustaining controller gain by estimating the cycle's price of charge from the
+driving so far? The ceiling of the hindsight-price agent (measured, not kept:
+docs/charge_sustaining.md).
+
+    python scripts/studies/price_estimator.py [--vehicles prius,sonata,cmax] [--train-cycles 40]
+
+DP's price of charge is constant within a cycle and differs between cycles with how hard they
+drive (docs/design.md). Per vehicle, on training data only:
+  1. each of --train-cycles generated training cycles (one or two of WLTP-C3's phases or the
+     whole cycle, half compressed in time up to 1.3 x, speed noise) gets its hindsight shift:
+     the shift of A-ECMS's s0 (its calibrated k and kinetic share) that, knowing the cycle whole,
+     burns the least SOC-corrected fuel ending within 0.02 of the start (the mean of the grid's
+     shifts within 0.1 % of the least);
+  2. a least-squares line from the cycle's drive history at its end (exponentially weighted
+     means over 600 s of the positive cycle power and of the speed) to that shift;
+  3. on validation cycles (WLTP-C3 and generated crops of it, none of the benchmark's cycles):
+     A-ECMS; A-ECMS at the cycle's own hindsight shift (not causal: the ceiling); and A-ECMS
+     with the line's estimate from the history so far added to s0 at every step (causal), as
+     it is and shrunk early by the window's weight (1 - exp(-t / 600 s)).
+Printed per cycle: each one's SOC-corrected fuel as a share of A-ECMS's (A-ECMS / it x 100:
+above 100 is better than A-ECMS) and its end SOC - start. Output:
+scripts/results/price_estimator.txt.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+HISTORY_S = 600.0
+SHIFTS = np.linspace(-0.8, 0.8, 41)
+NEAR_SHARE = 0.001
+SOC_TOLERANCE = 0.02
+TRAINING = {"enabled": True, "trip_parts": ["wltp_c3_low", "wltp_c3_low_medium",
+                                            "wltp_c3_extra_high", "wltp_c3"],
+            "trip_parts_min": 1, "trip_parts_max": 2, "speed_noise_std_mps": 0.5,
+            "noise_smoothing_s": 10, "time_scale_max": 1.3, "time_scale_share": 0.5}
+
+
+def history(veh, cyc) -> np.ndarray:
+    """(T, 3) per sample: exponentially weighted means (HISTORY_S) of the positive cycle power
+    (kW) and of the speed (m/s) over the steps driven so far, and the window's weight."""
+    from hev_rl.sim import physics as P
+
+    demand = np.empty(len(cyc))
+    P.cycle_demand_kw(veh.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope, cyc.cos_slope,
+                      demand)
+    out = np.zeros((len(cyc), 3))
+    power = speed = weight = 0.0
+    for i in range(1, len(cyc)):
+        dt_s = cyc.time_s[i] - cyc.time_s[i - 1]
+        decay = np.exp(-dt_s / HISTORY_S)
+        power = power * decay + max(demand[i], 0.0) * dt_s
+        speed = speed * decay + cyc.speed_mps[i] * dt_s
+        weight = weight * decay + dt_s
+        out[i] = power / weight, speed / weight, weight / HISTORY_S
+    return out
+
+
+def aecms_runs(veh, cyc, env_cfg, reward_cfg, shifts):
+    """A-ECMS on `cyc` from the charge-sustaining start, one run per row of `shifts` (runs, T):
+    the shift of s at each step. Returns the metrics of the runs."""
+    from hev_rl.batch import Runs
+    from hev_rl.optimal.argmin import candidate_actions
+    from hev_rl.reward import make_reward
+    from hev_rl.sim.run import batch_metrics
+
+    shifts = np.atleast_2d(shifts)
+    runs = Runs(veh, cyc, env_cfg, reward_cfg, shifts.shape[0], None)
+    reward = make_reward(veh, dict(reward_cfg), float(runs.cfg["cs_soc_margin"]))
+    rng = np.random.default_rng(0)  # unused: the runs start on the cycle, at the CS start
+    for b in range(runs.n_runs):
+        runs.reset_run(b, rng)
+    candidates = candidate_actions(41)
+    for i in range(1, len(cyc)):
+        # the shift known when the step is decided: the history up to the sample it starts at
+        runs.step(runs.greedy_actions(candidates, runs.equivalence(reward) + shifts[:, i - 1]))
+    return batch_metrics(veh, cyc, np.stack(runs.traces))
+
+
+def hindsight_shift(veh, cyc, env_cfg, reward_cfg) -> float:
+    metrics = aecms_runs(veh, cyc, env_cfg, reward_cfg,
+                         np.repeat(SHIFTS[:, None], len(cyc), axis=1))
+    fuel = np.asarray(metrics["soc_corrected_fuel_kwh"])
+    d_soc = np.abs(np.asarray(metrics["final_soc"] - metrics["init_soc"]))
+    ok = d_soc <= SOC_TOLERANCE
+    if not ok.any():
+        return float(SHIFTS[int(np.argmin(d_soc))])
+    near = ok & (fuel <= fuel[ok].min() * (1.0 + NEAR_SHARE))
+    return float(SHIFTS[near].mean())
+
+
+def main() -> None:
+    from hev_rl.optimal.aecms import aecms_reward, calibration, preset_configs
+    from hev_rl.sim.augment import make_cycle_sampler
+    from hev_rl.simulate import resolve_cycle, resolve_vehicle
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--vehicles", default="prius,sonata,cmax")
+    parser.add_argument("--train-cycles", type=int, default=40)
+    args = parser.parse_args()
+    env_cfg, reward_cfg = preset_configs(False)
+    base = resolve_cycle("wltp_c3")
+    crops = make_cycle_sampler(base, {"enabled": True, "crop_min_fraction": 0.35,
+                                      "speed_noise_std_mps": 0.5, "noise_smoothing_s": 10})
+    compressed = make_cycle_sampler(base, {"enabled": True, "crop_min_fraction": 0.5,
+                                           "time_scale_max": 1.3})
+    rng = np.random.default_rng(2024)
+    validation = [base] + [crops(rng) for _ in range(3)] + [compressed(rng) for _ in range(2)]
+    print(f"# scripts/studies/price_estimator.py --vehicles {args.vehicles} --train-cycles "
+          f"{args.train_cycles}\n# SOC-corrected fuel as a share of A-ECMS's (A-ECMS / it x 100; "
+          "> 100 is better), (end SOC - start)")
+    for vehicle in args.vehicles.split(","):
+        veh = resolve_vehicle(vehicle)
+        calibrated = aecms_reward(calibration(veh, False), reward_cfg)
+        sampler = make_cycle_sampler(base, TRAINING)
+        train_rng = np.random.default_rng(11)
+        features, targets = [], []
+        for _ in range(args.train_cycles):
+            cyc = sampler(train_rng)
+            end = history(veh, cyc)[-1]
+            features.append([1.0, end[0] / 10.0, end[1] / 10.0])
+            targets.append(hindsight_shift(veh, cyc, env_cfg, calibrated))
+        x, y = np.array(features), np.array(targets)
+        coef = np.linalg.lstsq(x, y, rcond=None)[0]
+        r2 = 1.0 - np.var(y - x @ coef) / np.var(y)
+        print(f"{vehicle:7s} training: {len(y)} cycles, hindsight shifts {y.min():+.2f}..{y.max():+.2f}; "
+              f"shift = {coef[0]:+.3f} {coef[1]:+.3f} x power/10 kW {coef[2]:+.3f} x speed/10 m/s "
+              f"(r2 {r2:.2f})", flush=True)
+        shares = {"hindsight": [], "estimate": [], "shrunk": []}
+        for cyc in validation:
+            h = history(veh, cyc)
+            estimate = np.c_[np.ones(len(cyc)), h[:, 0] / 10.0, h[:, 1] / 10.0] @ coef
+            own = hindsight_shift(veh, cyc, env_cfg, calibrated)
+            rows = np.stack([np.zeros(len(cyc)), np.full(len(cyc), own), estimate,
+                             estimate * h[:, 2]])
+            m = aecms_runs(veh, cyc, env_cfg, calibrated, rows)
+            fuel = np.asarray(m["soc_corrected_fuel_kwh"])
+            d_soc = np.asarray(m["final_soc"] - m["init_soc"])
+            share = 100.0 * fuel[0] / fuel
+            for key, value in zip(shares, share[1:], strict=True):
+                shares[key].append(value)
+            print(f"{vehicle:7s} {cyc.name[:30]:30s} A-ECMS ({d_soc[0]:+.3f})  hindsight "
+                  f"{own:+.2f}: {share[1]:6.2f} ({d_soc[1]:+.3f})  estimate: {share[2]:6.2f} "
+                  f"({d_soc[2]:+.3f})  shrunk: {share[3]:6.2f} ({d_soc[3]:+.3f})", flush=True)
+        print(f"{vehicle:7s} validation mean (worst): " + "  ".join(
+            f"{key} {np.mean(v):6.2f} ({np.min(v):6.2f}), above A-ECMS on {np.sum(np.array(v) > 100)}"
+            f" of {len(v)}" for key, v in shares.items()), flush=True)
+
+
+if __name__ == "__main__":
+    main()
