@@ -95,14 +95,6 @@ aecms:
   s0_high: 4.0
   s0_coarse_points: 12
   s0_fine_points: 12
-  # reward.hindsight_price (training only): the shift of s0 with the whole cycle known, the
-  # mean of the grid's shifts within near_share of the least SOC-corrected fuel (runs ending
-  # within soc_tolerance). Over generated WLTP-C3 crops the Prius's shifts spanned -0.2..+0.43.
-  hindsight:
-    low: -0.8
-    high: 0.8
-    points: 41
-    near_share: 0.001
   trip:
     fit_trip: wltp_c3*4     # experiment=trip's training and evaluation trip
     scale_grid: [0.8, 0.84, 0.86, 0.88, 0.92, 1.0]   # s0 = scale / fc_peak_eff

@@ -48,9 +48,6 @@ _TRIP_BOUNDS = (0.0, 1.0)
 # The SOC integral feature, J / soc_band_halfwidth: a SOC off the line by a whole window for the
 # whole trip at most.
 _SOC_INTEGRAL_BOUNDS = (-20.0, 20.0)
-# The drive-history features: the recent means of the positive cycle power and of the cycle
-# speed (over env.drive_history_power_kw, drive_history_speed_mps), and the window's weight.
-_HISTORY_BOUNDS = ([0.0, 0.0, 0.0], [20.0, 10.0, 1.0])
 
 CycleSampler = Callable[[np.random.Generator], Cycle]
 # The greedy (adaptive-ECMS) action's price of falling behind the trace, in reward units per m/s:
@@ -70,12 +67,11 @@ class ObservationSpec:
     shield: bool = False       # the shield's hold: share of min_fc_time_on still to run
     trip: bool = False         # the share of the trip's distance still ahead
     soc_integral: bool = False  # the integral of the SOC's distance from the trip line
-    drive_history: bool = False  # recent means of the cycle power and speed driven so far
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> ObservationSpec:
         for key in ("observe_powertrain", "observe_demand", "observe_shield", "observe_trip",
-                    "observe_soc_integral", "observe_drive_history"):
+                    "observe_soc_integral"):
             if not isinstance(cfg[key], bool):
                 raise HevRlError(f"env.{key}={cfg[key]!r}: allowed true, false")
         if cfg["soc_observation"] not in SOC_OBSERVATIONS:
@@ -86,19 +82,7 @@ class ObservationSpec:
             raise HevRlError(f"env.soc_band_halfwidth={halfwidth!r}: must be a number in (0, 1]")
         return cls(cfg["observe_powertrain"], cfg["soc_observation"], float(halfwidth),
                    cfg["observe_demand"], cfg["observe_shield"], cfg["observe_trip"],
-                   cfg["observe_soc_integral"], cfg["observe_drive_history"])
-
-    def names(self) -> list[str]:
-        """The observation's features, in order (agent.actor_inputs names them)."""
-        names = ["soc", "cycle_speed", "cycle_accel", "achieved_speed"]
-        optional = (("powertrain", ["fc_kw_out", "mc_kw_out"]), ("demand", ["demand"]),
-                    ("shield", ["shield_hold"]), ("trip", ["trip_left"]),
-                    ("soc_integral", ["soc_integral"]),
-                    ("drive_history", ["history_power", "history_speed", "history_weight"]))
-        for field, features in optional:
-            if getattr(self, field):
-                names += features
-        return names
+                   cfg["observe_soc_integral"])
 
     @property
     def demand_index(self) -> int | None:
@@ -107,8 +91,7 @@ class ObservationSpec:
 
     @property
     def dim(self) -> int:
-        return (4 + 2 * self.powertrain + self.demand + self.shield + self.trip
-                + self.soc_integral + 3 * self.drive_history)
+        return 4 + 2 * self.powertrain + self.demand + self.shield + self.trip + self.soc_integral
 
     def space(self) -> spaces.Box:
         low, high = list(_PAPER_BOUNDS[0]), list(_PAPER_BOUNDS[1])
@@ -123,9 +106,6 @@ class ObservationSpec:
             if wanted:
                 low.append(lo)
                 high.append(hi)
-        if self.drive_history:
-            low += _HISTORY_BOUNDS[0]
-            high += _HISTORY_BOUNDS[1]
         return spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32),
                           dtype=np.float32)
 
@@ -134,21 +114,6 @@ def observation_dim(env_cfg: Mapping[str, Any] | None) -> int:
     """Length of the observation: the paper's four features and the optional ones
     (`ObservationSpec`)."""
     return ObservationSpec.from_config(_defaults("env", env_cfg)).dim
-
-
-def observation_columns(env_cfg: Mapping[str, Any] | None, names: Any) -> list[int] | None:
-    """The columns of the observation named in `names` (agent.actor_inputs; None: all)."""
-    if names is None:
-        return None
-    available = ObservationSpec.from_config(_defaults("env", env_cfg)).names()
-    if isinstance(names, str) or not list(names):
-        raise HevRlError(f"agent.actor_inputs={names!r}: a list of feature names, or null for "
-                         f"all; this env observes {', '.join(available)}")
-    unknown = [n for n in names if n not in available]
-    if unknown:
-        raise HevRlError(f"agent.actor_inputs: {', '.join(map(str, unknown))} not observed; this "
-                         f"env observes {', '.join(available)}")
-    return [available.index(n) for n in names]
 
 
 def _defaults(group: str, given: Mapping[str, Any] | None) -> dict[str, Any]:
@@ -177,34 +142,6 @@ def share_driven(cyc: Cycle) -> np.ndarray:
     if not distance_m[-1] > 0:
         return np.zeros(len(cyc))
     return distance_m / distance_m[-1]
-
-
-def drive_history(time_s: np.ndarray, speed_mps: np.ndarray, demand_kw: np.ndarray,
-                  horizon_s: float) -> np.ndarray:
-    """(T, 3): at each sample i, the means of the positive cycle power (kW) and of the cycle
-    speed (m/s) over the steps 1..i driven so far, each step weighted by its duration and by
-    exp(-(t_i - t_j) / horizon_s) (an exponential window, normalised by its own weight, so that
-    early in a cycle it is the plain mean so far), and that weight over horizon_s (about
-    1 - exp(-(t_i - t_0) / horizon_s): how much of the window has been driven). Sample 0 has
-    driven nothing: zeros. Each row
-    reads only samples at or before it (causal): what a controller has seen of the driving.
-
-    Why: a charge-sustaining cycle's price of charge (DP's costate, constant within a cycle)
-    differs between cycles with how hard they drive (Prius: 2.20 on UDDS, 2.40 on WLTP-C3, 2.52
-    on US06; docs/design.md), and over generated variants of WLTP-C3 the best s0 shift correlates
-    with the mean positive power at r = 0.72 (docs/charge_sustaining.md)."""
-    n = len(time_s)
-    out = np.zeros((n, 3))
-    power_sum = speed_sum = weight_sum = 0.0
-    for i in range(1, n):
-        dt_s = float(time_s[i] - time_s[i - 1])
-        decay = np.exp(-dt_s / horizon_s)
-        power_sum = power_sum * decay + max(float(demand_kw[i]), 0.0) * dt_s
-        speed_sum = speed_sum * decay + float(speed_mps[i]) * dt_s
-        weight_sum = weight_sum * decay + dt_s
-        if weight_sum > 0:
-            out[i] = power_sum / weight_sum, speed_sum / weight_sum, weight_sum / horizon_s
-    return out
 
 
 def engine_share(u: np.ndarray, a_max: float, action_map: str) -> np.ndarray:
@@ -280,11 +217,7 @@ class Runs:
 
     def __init__(self, veh: Vehicle, cycle: Cycle, env_cfg: Mapping[str, Any] | None,
                  reward_cfg: Mapping[str, Any] | None, n_runs: int,
-                 cycle_sampler: CycleSampler | None,
-                 price_oracle: Callable[[Cycle], float] | None = None):
-        """`price_oracle` (reward.hindsight_price, set up by the env above this core): the shift
-        of the reward's s0 for a whole cycle, read from that cycle's trace at each reset and
-        added to the reward's s only, never to what the policy sees or the residual's s."""
+                 cycle_sampler: CycleSampler | None):
         if not veh.is_hybrid:
             raise HevRlError(veh.no_split("learn"))
         self.veh = veh
@@ -323,13 +256,6 @@ class Runs:
                                  "largest correction of s, kW fuel per kW battery)")
             self.residual_s_range = float(span)
             self.residual_candidates = candidate_actions(int(aecms_settings()["candidates"]))
-        self.residual_advantage = self.cfg["residual_advantage"]
-        if not isinstance(self.residual_advantage, bool):
-            raise HevRlError(f"env.residual_advantage={self.residual_advantage!r}: allowed true, "
-                             "false")
-        if self.residual_advantage and self.policy != "aecms_residual":
-            raise HevRlError("env.residual_advantage=true is the reward less A-ECMS's own "
-                             "split's: it needs env.policy=aecms_residual")
         ahead_s = self.cfg["shield_ahead_s"]
         if isinstance(ahead_s, bool) or not isinstance(ahead_s, (int, float)) or ahead_s < 0:
             raise HevRlError(f"env.shield_ahead_s={ahead_s!r}: must be a number of seconds >= 0")
@@ -344,17 +270,6 @@ class Runs:
         self.motor_kw = min(veh.mc_max_kw, float(P.safe_drive_kw(
             veh.kernel, max(veh.ess_max_kw - veh.aux_in_kw, 0.0))))
         self.obs = ObservationSpec.from_config(self.cfg)
-        horizon = self.cfg["drive_history_s"]
-        if isinstance(horizon, bool) or not isinstance(horizon, (int, float)) or not horizon > 0:
-            raise HevRlError(f"env.drive_history_s={horizon!r}: must be a number of seconds > 0")
-        self.drive_history_s = float(horizon)
-        for key in ("drive_history_power_kw", "drive_history_speed_mps"):
-            if not float(self.cfg[key]) > 0:
-                raise HevRlError(f"env.{key}={self.cfg[key]}: must be > 0 (a divisor)")
-        self.history_power_kw = float(self.cfg["drive_history_power_kw"])
-        self.history_speed_mps = float(self.cfg["drive_history_speed_mps"])
-        self.price_oracle = price_oracle
-        self.price_offset = np.zeros(n_runs)
         if self.obs.soc == "trip" and not self.reward.trip:
             raise HevRlError("env.soc_observation=trip is the SOC around the trip reference: it "
                              "needs reward.soc_ref=trip")
@@ -373,8 +288,6 @@ class Runs:
         self.cycles: list[Cycle] = [cycle] * n_runs
         self.cycle_demand_kw = self._demand(cycle)
         self.demand_kw: list[np.ndarray] = [self.cycle_demand_kw] * n_runs
-        self.cycle_history = self._history(cycle)
-        self.history: list[np.ndarray] = [self.cycle_history] * n_runs
         # Share of the trip driven per sample: for the trip observation and reference only.
         self.uses_trip = self.obs.trip or self.reward.trip
         self.cycle_share_driven = share_driven(cycle) if self.uses_trip else np.zeros(0)
@@ -432,19 +345,12 @@ class Runs:
     def _demand(self, cyc: Cycle) -> np.ndarray:
         """Cycle power per step (kW), if used: a property of the trace and the vehicle."""
         if not (self.obs.demand or self.cfg["action_map"] == "engine_kw" or self.ahead_s
-                or self.reward.baseline_veh is not None or self.obs.drive_history):
+                or self.reward.baseline_veh is not None):
             return np.zeros(0)
         demand = np.empty(len(cyc))
         P.cycle_demand_kw(self.veh.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
                           cyc.cos_slope, demand)
         return demand
-
-    def _history(self, cyc: Cycle, demand_kw: np.ndarray | None = None) -> np.ndarray:
-        """The drive-history features per sample, if observed (`drive_history`)."""
-        if not self.obs.drive_history:
-            return np.zeros((0, 3))
-        demand = self._demand(cyc) if demand_kw is None else demand_kw
-        return drive_history(cyc.time_s, cyc.speed_mps, demand, self.drive_history_s)
 
     def _share_driven(self, cyc: Cycle) -> np.ndarray:
         if not self.uses_trip:
@@ -476,10 +382,7 @@ class Runs:
         self.trip_ref_start[b] = min(max(soc + float(trip_ref_offset), self.veh.min_soc),
                                      self.veh.max_soc)
         self.demand_kw[b] = self.cycle_demand_kw if cyc is self.cycle else self._demand(cyc)
-        self.history[b] = (self.cycle_history if cyc is self.cycle
-                           else self._history(cyc, self.demand_kw[b]))
         self.share_driven[b] = self._share_driven(cyc)
-        self.price_offset[b] = self.price_oracle(cyc) if self.price_oracle else 0.0
         self.cycles[b] = cyc
         self.traces[b] = np.empty((len(cyc), P.N_SIGNALS))
         P.initial_row(self.veh.kernel, soc, cyc.speed_mps[0], self.traces[b][0])
@@ -523,13 +426,6 @@ class Runs:
             # What the reward's integral term adds to s (reward.soc_integral), in the SOC
             # feature's units and sign: the reward is then a function of the observation.
             features.append(-self.soc_integral[b] / self.obs.soc_band_halfwidth)
-        if self.obs.drive_history:
-            # How hard the cycle has driven lately: its price of charge follows it (a cycle
-            # of gentle urban driving needs charge priced lower to spend what it regenerates).
-            power_kw, speed_mps, weight = self.history[b][i]
-            features.append(power_kw / self.history_power_kw)
-            features.append(speed_mps / self.history_speed_mps)
-            features.append(weight)
         return np.array(features, dtype=np.float32)
 
     def shares(self, u: np.ndarray, runs: np.ndarray | None = None) -> np.ndarray:
@@ -644,20 +540,8 @@ class Runs:
         n = self.n_runs
         runs = np.arange(n)
         share = self.shares(self.split_actions(u))
-        if self.residual_advantage:
-            # A-ECMS's own split (u = 0) from the same state, before the step is taken
-            own = self.shares(self.split_actions(np.zeros(n)))
-            own_rows = self._advance(own, runs)[1]
         prev, rows, mps, dt = self._advance(share, runs)
         soc_ref, step_kw, integral = self._reward_inputs(runs)
-        rewards = self.reward(prev, rows, mps, dt, soc_ref, step_kw, s_offset=self.price_offset,
-                              soc_integral=integral)
-        if self.residual_advantage:
-            # What the correction gained over A-ECMS in this step: a function of the state
-            # alone is taken off, so with gamma 0 no ranking moves, and the critic fits only
-            # what a correction changes (0 wherever it changes no split).
-            rewards = rewards - self.reward(prev, own_rows, mps, dt, soc_ref, step_kw,
-                                            s_offset=self.price_offset, soc_integral=integral)
         truncated = np.zeros(n, dtype=bool)
         for b in range(n):
             self.index[b] += 1
@@ -665,7 +549,8 @@ class Runs:
             truncated[b] = self.index[b] == len(self.cycles[b]) - 1
             if self.reward.trip:
                 self._integrate(b)
-        return rewards, truncated, share
+        return (self.reward(prev, rows, mps, dt, soc_ref, step_kw, soc_integral=integral),
+                truncated, share)
 
     def _integrate(self, b: int) -> None:
         """Run b's SOC integral over the step it has just taken: (reference - SOC) at the
@@ -681,7 +566,6 @@ class Runs:
         return {"index": int(self.index[b]), "traces": self.traces[b].copy(),
                 "soc_integral": float(self.soc_integral[b]),
                 "trip_ref_start": float(self.trip_ref_start[b]),
-                "price_offset": float(self.price_offset[b]),
                 "cycle": {"name": cyc.name, "time_s": cyc.time_s.copy(),
                           "speed_mps": cyc.speed_mps.copy(), "grade": cyc.grade.copy()}}
 
@@ -690,8 +574,6 @@ class Runs:
         self.cycles[b] = Cycle(c["name"], c["time_s"], c["speed_mps"], c["grade"])
         self.demand_kw[b] = self._demand(self.cycles[b])
         self.share_driven[b] = self._share_driven(self.cycles[b])
-        self.history[b] = self._history(self.cycles[b], self.demand_kw[b])
-        self.price_offset[b] = float(state.get("price_offset", 0.0))
         self.traces[b] = np.array(state["traces"])
         self.index[b] = int(state["index"])
         self.soc_integral[b] = float(state.get("soc_integral", 0.0))

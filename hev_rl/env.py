@@ -52,18 +52,6 @@ def resolved_reward(veh: Vehicle, reward_cfg: Mapping[str, Any] | None
     return with_calibrated_factor(veh, reward_cfg)
 
 
-def price_oracle(veh: Vehicle, reward_cfg: Mapping[str, Any] | None):
-    """`reward.hindsight_price`'s oracle (hev_rl.optimal.aecms.hindsight_oracle), or None."""
-    if reward_cfg is None or not reward_cfg.get("hindsight_price", False):
-        return None
-    if reward_cfg["hindsight_price"] is not True:
-        raise HevRlError(f"reward.hindsight_price={reward_cfg['hindsight_price']!r}: allowed "
-                         "true, false")
-    from hev_rl.optimal.aecms import hindsight_oracle
-
-    return hindsight_oracle(veh, reward_cfg)
-
-
 class PowerSplitEnv(gym.Env):
     """One run of the power-split problem (Gymnasium API)."""
 
@@ -77,7 +65,7 @@ class PowerSplitEnv(gym.Env):
 
         veh = resolve_vehicle(vehicle)
         self.runs = Runs(veh, resolve_cycle(cycle), env_cfg, resolved_reward(veh, reward_cfg), 1,
-                         cycle_sampler, price_oracle(veh, reward_cfg))
+                         cycle_sampler)
         self.observation_space = self.runs.obs.space()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._started = False
@@ -142,7 +130,7 @@ class PowerSplitVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         veh = resolve_vehicle(vehicle)
         self.runs = Runs(veh, resolve_cycle(cycle), env_cfg, resolved_reward(veh, reward_cfg),
-                         self.num_envs, cycle_sampler, price_oracle(veh, reward_cfg))
+                         self.num_envs, cycle_sampler)
         self.single_observation_space = self.runs.obs.space()
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,

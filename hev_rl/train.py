@@ -32,7 +32,6 @@ from hev_rl.agent.ddpg import DDPG
 from hev_rl.agent.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 from hev_rl.agent.nstep import NStepReturns
 from hev_rl.agent.replay import PrioritizedReplayBuffer, ReplayBuffer
-from hev_rl.batch import observation_columns
 from hev_rl.checkpoint import load_checkpoint, save_checkpoint, to_numpy
 from hev_rl.config import load_run_config, run_vehicle_label, to_yaml, vehicle_from_config
 from hev_rl.env import PowerSplitEnv
@@ -148,9 +147,6 @@ def check_train_config(cfg: DictConfig) -> None:
         raise HevRlError(f"reward.electric_baseline=true needs agent.gamma=0 (not {a.gamma}), "
                          "or reward.electric_baseline_price=s0: "
                          "with gamma > 0 a state-only reward term moves the optimum")
-    if cfg.env.get("residual_advantage", False) and a.gamma != 0:
-        raise HevRlError(f"env.residual_advantage=true needs agent.gamma=0 (not {a.gamma}): "
-                         "with gamma > 0 a state-only reward term moves the optimum")
     if not 0 < a.tau <= 1:
         raise HevRlError(f"agent.tau={a.tau}: must be in (0, 1]")
     if not 0 <= a.critic_dropout < 1:
@@ -244,8 +240,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
     torch.manual_seed(int(cfg.seed))
     buffer_seed, noise_seed, env_seed, start_seed = np.random.SeedSequence(int(cfg.seed)).spawn(4)
     obs_dim = env.observation_space.shape[0]
-    agent = DDPG(obs_dim, ACT_DIM, cfg.agent,
-                 actor_columns=observation_columns(env_cfg, cfg.agent.get("actor_inputs")))
+    agent = DDPG(obs_dim, ACT_DIM, cfg.agent)
     buffer = make_buffer(cfg.agent, obs_dim, buffer_seed)
     noise_rng = np.random.default_rng(noise_seed)
     noise = make_noise(cfg.agent, noise_rng)

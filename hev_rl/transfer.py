@@ -21,7 +21,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from hev_rl import runs
 from hev_rl.agent.ddpg import DDPG
-from hev_rl.batch import observation_columns
 from hev_rl.checkpoint import load_checkpoint
 from hev_rl.config import load_run_config, vehicle_from_config
 from hev_rl.env import PowerSplitEnv, observation_dim
@@ -70,9 +69,7 @@ class TrainedRun:
     def policy(self, checkpoint: str) -> DDPG:
         path = self.run_dir / "checkpoints" / checkpoint
         state = load_checkpoint(path, self.vehicle.describe())
-        agent = DDPG(observation_dim(self.env_cfg), 1, self.cfg.agent,
-                     actor_columns=observation_columns(self.env_cfg,
-                                                       self.cfg.agent.get("actor_inputs")))
+        agent = DDPG(observation_dim(self.env_cfg), 1, self.cfg.agent)
         agent.load_state_dict(state["agent"])
         return agent
 

@@ -147,3 +147,25 @@ def test_the_residual_presets_reward_is_a_ecms_calibrated_cost(quick_aecms, tmp_
         assert coeffs["equivalence_factor_scale"] == 1.0
     with pytest.raises(HevRlError, match="must be resolved first"):
         Runs(veh, head, env_cfg, reward_cfg, 1, None)
+
+
+def test_a_cached_calibration_is_keyed_on_the_presets_environment(monkeypatch):
+    """The calibration runs in experiment=cs's (or trip's) environment: a change of the preset
+    (its shield, say) must not reuse a calibration made in another one."""
+    from hev_rl.optimal import aecms
+    from hev_rl.simulate import resolve_vehicle
+
+    veh = resolve_vehicle("prius")
+    settings = aecms.aecms_settings()
+    env_cfg, reward_cfg = aecms.preset_configs(False)
+    key = aecms._cache_key(veh, False, settings)
+    assert aecms._cache_key(veh, False, settings) == key
+    assert aecms._cache_key(veh, True, settings) != key
+    for other in ({**env_cfg, "shield": "hold" if env_cfg["shield"] != "hold" else "fill"},
+                  env_cfg):
+        monkeypatch.setattr(aecms, "preset_configs",
+                            lambda trip, e=other: (e, reward_cfg))
+        assert (aecms._cache_key(veh, False, settings) == key) == (other is env_cfg)
+    monkeypatch.setattr(aecms, "preset_configs",
+                        lambda trip: (env_cfg, {**reward_cfg, "soc_feedback": 7.0}))
+    assert aecms._cache_key(veh, False, settings) != key

@@ -1,11 +1,6 @@
 # DDPG with prioritized replay and a Monte-Carlo-dropout critic (hev_rl/agent).
 # Networks as in the paper: actor 2 x 100; critic 100-100-50 with dropout before each layer.
 actor_hidden: [100, 100]
-# The observation's features the actor reads (names: hev_rl.batch.ObservationSpec.names), or
-# null for all; the critic reads all. experiment=cs_hindsight's actor reads the drive history
-# only, so that its correction of A-ECMS's price is a function of how the cycle has driven
-# (a slow quantity), not of each step's demand.
-actor_inputs: null
 critic_hidden: [100, 100, 50]
 critic_dropout: 0.1
 # Dropout on the critic's inputs (the paper: before every layer, the first too, so the action and

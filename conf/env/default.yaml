@@ -22,11 +22,6 @@ action_map: deadband
 # policy at run time. Needs reward=equivalent_fuel and action_map engine_kw.
 policy: direct
 residual_s_range: 0.5
-# aecms_residual only: each step's reward less the reward A-ECMS's own split (u = 0) would get
-# from the same state (a function of the state alone: with agent.gamma 0 no ranking moves), so
-# that the critic fits what a correction gains over A-ECMS, exactly 0 wherever it changes no
-# split, instead of the step's whole cost.
-residual_advantage: false
 # Observation scaling: speeds / speed_scale_mps, acceleration / accel_scale_mps2; SOC is
 # mapped to [0, 1] over the vehicle's SOC window.
 speed_scale_mps: 40.0
@@ -57,18 +52,6 @@ observe_trip: false
 # it the reward is a function of what the agent sees. Needs reward.soc_ref=trip. Off by default;
 # conf/experiment/trip.yaml turns it on.
 observe_soc_integral: false
-# Add how hard the cycle has driven so far: the means of its positive cycle power (/ (fc_max_kw +
-# mc_max_kw)) and of its speed (/ speed_scale_mps) over the samples driven, in an exponential
-# window of drive_history_s seconds (hev_rl.batch.drive_history; causal, from the trace driven).
-# A charge-sustaining cycle's price of charge follows how hard it drives (docs/design.md):
-# experiment=cs_hindsight's policy estimates it from these.
-# The features: mean positive power / drive_history_power_kw, mean speed / drive_history_speed_mps,
-# and 1 - exp(-t / drive_history_s), how much of the window has been driven (how far the means
-# can be trusted).
-observe_drive_history: false
-drive_history_s: 600.0
-drive_history_power_kw: 10.0
-drive_history_speed_mps: 10.0
 # Drivability shield, applied to the agent's split before the step (hev_rl/sim/physics.py):
 #   none  the paper's action as it is: a split that gives the engine too little falls behind
 #   fill  the engine gives at least what the motor cannot (where FASTSim's control starts it)

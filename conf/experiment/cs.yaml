@@ -26,6 +26,13 @@ env:
   # of US06's hard acceleration at 574-578 s (Prius s0, s1 0.72 m/s behind, Sonata s2 0.60,
   # the rule 0.56, 0.33); with it, every cell is within the rule's miss + 0.1 m/s.
   shield_ahead_s: 6
+  # The shield's fill (as experiment=trip): the engine gives what the motor cannot, and no
+  # hold (FASTSim's rule keeps a shield-started engine on for min_fc_time_on at max_fc_eff_kw
+  # or more: a calibration of its control, not an engine limit, which DP and ECMS do not keep
+  # either). Validation (WLTP-C3 and five generated crops, seed 0, share of DP; no benchmark
+  # cycle): the direct actor 98.71 -> 99.08 (Prius), 98.76 -> 99.05 (Sonata), A-ECMS 99.63 ->
+  # 99.81, 99.75 -> 99.87, no speed miss either way (docs/charge_sustaining.md).
+  shield: fill
 
 reward:
   # The SOC target lowered by 0.2 x the kinetic energy (the share that balances WLTP-C3, the

@@ -62,11 +62,3 @@ electric_baseline: false
 # action changes, so it moves no action's ranking whatever gamma, and the critic is spared the
 # price of the demand.
 electric_baseline_price: step
-# Hindsight price (needs equivalence_factor=aecms, soc_ref=cs): each episode's s0 is shifted by
-# the shift at which A-ECMS, run with the whole cycle known, burns the least SOC-corrected fuel
-# on that cycle (hev_rl.optimal.aecms.hindsight_offset; ending within aecms.soc_tolerance).
-# Only the reward reads it: the policy sees the cycle driven so far, never its future, and
-# nothing of it is used at run time. With gamma 0 the best residual correction is then the
-# cycle's own price shift, which the policy must estimate from what it has seen
-# (experiment=cs_hindsight, docs/charge_sustaining.md).
-hindsight_price: false

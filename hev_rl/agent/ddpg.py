@@ -23,7 +23,6 @@ removed are in docs/tried.md, with their measurements and the commit where their
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -42,14 +41,11 @@ def polyak_update(online: list[torch.Tensor], target: list[torch.Tensor], tau: f
 
 
 class DDPG:
-    def __init__(self, obs_dim: int, act_dim: int, cfg: Any, explicit_gradients: bool = True,
-                 actor_columns: Sequence[int] | None = None):
+    def __init__(self, obs_dim: int, act_dim: int, cfg: Any, explicit_gradients: bool = True):
         """`explicit_gradients`: one critic (every preset) takes its gradients from the
         networks' explicit backward (hev_rl/agent/networks.py), autograd's up to float32
         rounding and ~25 % faster (scripts/bench_update.py). False or twin critics use autograd
-        (the reference the explicit path is tested against). `actor_columns`: the observation's
-        columns the actor reads (agent.actor_inputs, `hev_rl.batch.observation_columns`; None:
-        all); the critic reads them all."""
+        (the reference the explicit path is tested against)."""
         self.gamma = float(cfg.gamma)
         self.tau = float(cfg.tau)
         self.reward_scale = float(cfg.reward_scale)
@@ -58,12 +54,7 @@ class DDPG:
         self.action_prior_weight = float(cfg.action_prior_weight)
         self.action_prior = float(cfg.action_prior)
         self.target_dropout = bool(cfg.target_dropout)
-        self.actor_columns = None if actor_columns is None else np.asarray(actor_columns,
-                                                                           dtype=np.int64)
-        self._actor_index = (None if self.actor_columns is None
-                             else torch.as_tensor(self.actor_columns))
-        actor_dim = obs_dim if self.actor_columns is None else self.actor_columns.size
-        self.actor = Actor(actor_dim, act_dim, list(cfg.actor_hidden))
+        self.actor = Actor(obs_dim, act_dim, list(cfg.actor_hidden))
 
         def critic() -> Critic:
             return Critic(obs_dim, act_dim, list(cfg.critic_hidden), float(cfg.critic_dropout),
@@ -109,7 +100,7 @@ class DDPG:
         dropout or normalisation, so it needs no eval mode); with agent.switch_action, that
         action wherever the critic's mean estimate rates it above the actor's."""
         obs = np.atleast_2d(obs)
-        u = self._act_numpy(obs if self.actor_columns is None else obs[:, self.actor_columns])
+        u = self._act_numpy(obs)
         if self.switch_action is None:
             return u
         alt = np.full_like(u, self.switch_action)
@@ -139,7 +130,7 @@ class DDPG:
             target_q = reward
         else:
             with torch.inference_mode():
-                next_u = self.actor_target(self._actor_obs(next_obs))
+                next_u = self.actor_target(next_obs)
                 next_q = self.critic_targets[0](next_obs, next_u)
                 for target in self.critic_targets[1:]:
                     next_q = torch.minimum(next_q, target(next_obs, next_u))
@@ -164,7 +155,7 @@ class DDPG:
         # actor's gradients only: the critic's weights are not trained here.
         for critic in self.critics:
             critic.set_dropout(False)
-        policy_u = self.actor(self._actor_obs(obs))
+        policy_u = self.actor(obs)
         # TD3's actor: it climbs the first critic; the second acts in the TD target only.
         actor_loss = -self.critic(obs, policy_u).mean()
         if self.action_prior_weight:
@@ -197,7 +188,7 @@ class DDPG:
 
         # The actor climbs the critic's mean estimate (dropout off): loss -mean(Q(s, pi(s))).
         self.critic.set_dropout(False)
-        policy_u, actor_tape = self.actor.forward_tape(self._actor_obs(obs))
+        policy_u, actor_tape = self.actor.forward_tape(obs)
         q_pi, critic_tape = self.critic.forward_tape(obs, policy_u)
         actor_loss = -q_pi.mean()
         grad_u = self.critic.action_grad(critic_tape, torch.full((), -1.0).expand(n) / n,
@@ -211,10 +202,6 @@ class DDPG:
         self.actor_opt.step(self._clipped(
             self.actor.param_grads(actor_tape, grad_u, out=self.actor_opt.grad_views)))
         return error, critic_loss, actor_loss
-
-    def _actor_obs(self, obs: torch.Tensor) -> torch.Tensor:
-        """The columns of a batch of observations that the actor reads."""
-        return obs if self._actor_index is None else obs.index_select(1, self._actor_index)
 
     def _gradients(self, loss: torch.Tensor, params: list[torch.Tensor]) -> list[torch.Tensor]:
         return self._clipped(list(torch.autograd.grad(loss, params)))

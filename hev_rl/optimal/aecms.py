@@ -263,14 +263,17 @@ def cache_dir() -> Path:
 
 
 def _cache_key(veh: Vehicle, trip: bool, settings: Mapping[str, Any]) -> str:
-    """A digest of everything a calibration depends on: the vehicle's inputs, the settings and
-    the source of the code that runs it."""
+    """A digest of everything a calibration depends on: the vehicle's inputs, the settings, the
+    preset's environment and reward it runs in (experiment=cs or trip: its shield, map, reward
+    shape) and the source of the code that runs it."""
     import hashlib
 
     package = Path(__file__).resolve().parents[1]
+    env_cfg, reward_cfg = preset_configs(trip)
     digest = hashlib.sha256()
     digest.update(json.dumps({"params": dict(veh.params), "trip": bool(trip),
-                              "settings": dict(settings)}, sort_keys=True, default=str).encode())
+                              "settings": dict(settings), "env": env_cfg, "reward": reward_cfg},
+                             sort_keys=True, default=str).encode())
     for name in _SOURCES:
         digest.update((package / name).read_bytes())
     return digest.hexdigest()[:32]
@@ -337,71 +340,6 @@ def aecms_reward(calib: Calibration, reward_cfg: Mapping[str, Any]) -> dict[str,
     return _with(reward_cfg, equivalence_factor=calib.equivalence_factor,
                  equivalence_factor_scale=1.0, soc_feedback=calib.soc_feedback,
                  soc_ref_kinetic=calib.soc_ref_kinetic)
-
-
-def hindsight_offset(veh: Vehicle, cyc: Cycle, calib: Calibration,
-                     settings: Mapping[str, Any] | None = None) -> float:
-    """The shift of A-ECMS's s0 that a controller knowing `cyc` whole would take: A-ECMS (its
-    calibrated k and kinetic share, from the charge-sustaining start) run at every shift of the
-    grid `aecms.hindsight` at once; of the runs ending within `soc_tolerance` of the start, those
-    within `near_share` of the least SOC-corrected fuel, and the mean of their shifts (the fuel
-    is flat near its minimum, and a whole band of shifts ties to the Wh). No run ending within
-    the tolerance: the shift ending nearest the start. Not causal: the reward of
-    `reward.hindsight_price` reads it; no policy does."""
-    from hev_rl.sim.run import batch_metrics
-
-    settings = dict(settings or aecms_settings())
-    grid = dict(settings["hindsight"])
-    shifts = np.linspace(float(grid["low"]), float(grid["high"]), int(grid["points"]))
-    env_cfg, reward_cfg = preset_configs(trip=False)
-    traces = run_greedy(veh, cyc, env_cfg, [aecms_reward(calib, reward_cfg)], [shifts],
-                        candidate_actions(calib.candidates))
-    metrics = batch_metrics(veh, cyc, traces)
-    fuel = np.asarray(metrics["soc_corrected_fuel_kwh"], dtype=np.float64)
-    d_soc = np.abs(np.asarray(metrics["final_soc"] - metrics["init_soc"], dtype=np.float64))
-    ok = d_soc <= float(settings["soc_tolerance"])
-    if not ok.any():
-        return float(shifts[int(np.argmin(d_soc))])
-    best = fuel[ok].min()
-    near = ok & (fuel <= best * (1.0 + float(grid["near_share"])))
-    return float(shifts[near].mean())
-
-
-def hindsight_oracle(veh: Vehicle, reward_cfg: Mapping[str, Any]):
-    """`reward.hindsight_price`'s oracle for the env's core: cycle -> `hindsight_offset`, each
-    trace computed once (a cycle's shift is a function of its trace). Checks that the reward
-    is A-ECMS's own (its shift is relative to A-ECMS's s0)."""
-    factor = reward_cfg.get("equivalence_factor")
-    needs = ("reward.hindsight_price=true shifts A-ECMS's charge-sustaining s0: it needs "
-             "reward.equivalence_factor=aecms and reward.soc_ref=cs")
-    if reward_cfg.get("soc_ref") != "cs" or isinstance(factor, str) and factor != "aecms":
-        raise HevRlError(needs)
-    calib = calibration(veh, trip=False)
-    # a run's saved config holds the calibration's numbers in place of "aecms"
-    if factor != "aecms" and (factor != calib.equivalence_factor
-                              or reward_cfg.get("equivalence_factor_scale", 1.0) != 1.0):
-        raise HevRlError(needs)
-    import hashlib
-
-    vehicle_key = json.dumps(dict(veh.params), sort_keys=True, default=str)
-
-    def oracle(cyc: Cycle) -> float:
-        digest = hashlib.sha256(vehicle_key.encode())
-        for array in (cyc.time_s, cyc.speed_mps, cyc.grade):
-            digest.update(np.ascontiguousarray(array, dtype=np.float64).tobytes())
-        key = (digest.hexdigest(), calib)
-        if key not in _HINDSIGHT:
-            if len(_HINDSIGHT) >= 256:
-                _HINDSIGHT.pop(next(iter(_HINDSIGHT)))
-            _HINDSIGHT[key] = hindsight_offset(veh, cyc, calib)
-        return _HINDSIGHT[key]
-
-    return oracle
-
-
-# hindsight_oracle's shifts, per vehicle inputs, trace and calibration, for the process: the
-# training's evaluations and the transfer's runs on one cycle share one.
-_HINDSIGHT: dict[tuple[str, Calibration], float] = {}
 
 
 def run_aecms(veh: Vehicle, cyc: Cycle, trip: bool, init_soc: float | None = None,

@@ -14,10 +14,13 @@ drive (docs/design.md). Per vehicle, on training data only:
   2. a least-squares line from the cycle's drive history at its end (exponentially weighted
      means over 600 s of the positive cycle power and of the speed) to that shift;
   3. on validation cycles (WLTP-C3 and generated crops of it, none of the benchmark's cycles):
-     A-ECMS; A-ECMS at the cycle's own hindsight shift (not causal: the ceiling); and A-ECMS
+     A-ECMS; the best constant shift of the grid for that cycle (not causal: the ceiling of
+     any price correction held over the cycle); A-ECMS at the cycle's hindsight shift (not
+     causal: what the agent was trained toward); and A-ECMS
      with the line's estimate from the history so far added to s0 at every step (causal), as
      it is and shrunk early by the window's weight (1 - exp(-t / 600 s)).
-Printed per cycle: each one's SOC-corrected fuel as a share of A-ECMS's (A-ECMS / it x 100:
+A-ECMS runs in experiment=cs's environment (scripts/results/price_estimator.txt was measured
+with its shield's hold, before the preset changed to fill). Printed per cycle: each one's SOC-corrected fuel as a share of A-ECMS's (A-ECMS / it x 100:
 above 100 is better than A-ECMS) and its end SOC - start. Output:
 scripts/results/price_estimator.txt.
 """
@@ -79,16 +82,34 @@ def aecms_runs(veh, cyc, env_cfg, reward_cfg, shifts):
     return batch_metrics(veh, cyc, np.stack(runs.traces))
 
 
-def hindsight_shift(veh, cyc, env_cfg, reward_cfg) -> float:
+def hindsight_shift(veh, cyc, env_cfg, reward_cfg) -> tuple[float, float]:
+    """(the hindsight shift, the least SOC-corrected fuel of the grid's shifts ending within
+    the tolerance: the best constant shift's, kWh)."""
     metrics = aecms_runs(veh, cyc, env_cfg, reward_cfg,
                          np.repeat(SHIFTS[:, None], len(cyc), axis=1))
     fuel = np.asarray(metrics["soc_corrected_fuel_kwh"])
     d_soc = np.abs(np.asarray(metrics["final_soc"] - metrics["init_soc"]))
     ok = d_soc <= SOC_TOLERANCE
     if not ok.any():
-        return float(SHIFTS[int(np.argmin(d_soc))])
+        best = int(np.argmin(d_soc))
+        return float(SHIFTS[best]), float(fuel[best])
     near = ok & (fuel <= fuel[ok].min() * (1.0 + NEAR_SHARE))
-    return float(SHIFTS[near].mean())
+    return float(SHIFTS[near].mean()), float(fuel[ok].min())
+
+
+def validation_cycles() -> list:
+    """WLTP-C3, three crops of it (35-100 %) with 0.5 m/s of smoothed speed noise and two
+    crops (50-100 %) compressed up to 1.3 x in time, drawn from seed 2024: validation data."""
+    from hev_rl.sim.augment import make_cycle_sampler
+    from hev_rl.simulate import resolve_cycle
+
+    base = resolve_cycle("wltp_c3")
+    crops = make_cycle_sampler(base, {"enabled": True, "crop_min_fraction": 0.35,
+                                      "speed_noise_std_mps": 0.5, "noise_smoothing_s": 10})
+    compressed = make_cycle_sampler(base, {"enabled": True, "crop_min_fraction": 0.5,
+                                           "time_scale_max": 1.3})
+    rng = np.random.default_rng(2024)
+    return [base] + [crops(rng) for _ in range(3)] + [compressed(rng) for _ in range(2)]
 
 
 def main() -> None:
@@ -102,12 +123,7 @@ def main() -> None:
     args = parser.parse_args()
     env_cfg, reward_cfg = preset_configs(False)
     base = resolve_cycle("wltp_c3")
-    crops = make_cycle_sampler(base, {"enabled": True, "crop_min_fraction": 0.35,
-                                      "speed_noise_std_mps": 0.5, "noise_smoothing_s": 10})
-    compressed = make_cycle_sampler(base, {"enabled": True, "crop_min_fraction": 0.5,
-                                           "time_scale_max": 1.3})
-    rng = np.random.default_rng(2024)
-    validation = [base] + [crops(rng) for _ in range(3)] + [compressed(rng) for _ in range(2)]
+    validation = validation_cycles()
     print(f"# scripts/studies/price_estimator.py --vehicles {args.vehicles} --train-cycles "
           f"{args.train_cycles}\n# SOC-corrected fuel as a share of A-ECMS's (A-ECMS / it x 100; "
           "> 100 is better), (end SOC - start)")
@@ -121,27 +137,29 @@ def main() -> None:
             cyc = sampler(train_rng)
             end = history(veh, cyc)[-1]
             features.append([1.0, end[0] / 10.0, end[1] / 10.0])
-            targets.append(hindsight_shift(veh, cyc, env_cfg, calibrated))
+            targets.append(hindsight_shift(veh, cyc, env_cfg, calibrated)[0])
         x, y = np.array(features), np.array(targets)
         coef = np.linalg.lstsq(x, y, rcond=None)[0]
         r2 = 1.0 - np.var(y - x @ coef) / np.var(y)
         print(f"{vehicle:7s} training: {len(y)} cycles, hindsight shifts {y.min():+.2f}..{y.max():+.2f}; "
               f"shift = {coef[0]:+.3f} {coef[1]:+.3f} x power/10 kW {coef[2]:+.3f} x speed/10 m/s "
               f"(r2 {r2:.2f})", flush=True)
-        shares = {"hindsight": [], "estimate": [], "shrunk": []}
+        shares = {"best shift": [], "hindsight": [], "estimate": [], "shrunk": []}
         for cyc in validation:
             h = history(veh, cyc)
             estimate = np.c_[np.ones(len(cyc)), h[:, 0] / 10.0, h[:, 1] / 10.0] @ coef
-            own = hindsight_shift(veh, cyc, env_cfg, calibrated)
+            own, best_kwh = hindsight_shift(veh, cyc, env_cfg, calibrated)
             rows = np.stack([np.zeros(len(cyc)), np.full(len(cyc), own), estimate,
                              estimate * h[:, 2]])
             m = aecms_runs(veh, cyc, env_cfg, calibrated, rows)
             fuel = np.asarray(m["soc_corrected_fuel_kwh"])
             d_soc = np.asarray(m["final_soc"] - m["init_soc"])
             share = 100.0 * fuel[0] / fuel
-            for key, value in zip(shares, share[1:], strict=True):
+            best = 100.0 * fuel[0] / best_kwh
+            for key, value in zip(shares, [best, *share[1:]], strict=True):
                 shares[key].append(value)
-            print(f"{vehicle:7s} {cyc.name[:30]:30s} A-ECMS ({d_soc[0]:+.3f})  hindsight "
+            print(f"{vehicle:7s} {cyc.name[:30]:30s} A-ECMS ({d_soc[0]:+.3f})  best shift: "
+                  f"{best:6.2f}  hindsight "
                   f"{own:+.2f}: {share[1]:6.2f} ({d_soc[1]:+.3f})  estimate: {share[2]:6.2f} "
                   f"({d_soc[2]:+.3f})  shrunk: {share[3]:6.2f} ({d_soc[3]:+.3f})", flush=True)
         print(f"{vehicle:7s} validation mean (worst): " + "  ".join(
