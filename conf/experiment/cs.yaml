@@ -30,8 +30,9 @@ env:
   # hold (FASTSim's rule keeps a shield-started engine on for min_fc_time_on at max_fc_eff_kw
   # or more: a calibration of its control, not an engine limit, which DP and ECMS do not keep
   # either). Validation (WLTP-C3 and five generated crops, seed 0, share of DP; no benchmark
-  # cycle): the direct actor 98.71 -> 99.08 (Prius), 98.76 -> 99.05 (Sonata), A-ECMS 99.63 ->
-  # 99.81, 99.75 -> 99.87, no speed miss either way (docs/charge_sustaining.md).
+  # cycle): the direct actor 98.71 -> 99.08 (Prius), 98.76 -> 99.05 (Sonata), A-ECMS (as
+  # calibrated with the hold) 99.63 -> 99.81, 99.75 -> 99.87, no speed miss either way
+  # (docs/charge_sustaining.md).
   shield: fill
 
 reward:
