@@ -3,6 +3,7 @@ driving so far? The ceiling of the hindsight-price agent (measured, not kept:
 docs/charge_sustaining.md).
 
     python scripts/studies/price_estimator.py [--vehicles prius,sonata,cmax] [--train-cycles 40]
+        [--stretch] [--validation wltp,gentle] [--test]
 
 DP's price of charge is constant within a cycle and differs between cycles with how hard they
 drive (docs/design.md). Per vehicle, on training data only:
@@ -12,17 +13,26 @@ drive (docs/design.md). Per vehicle, on training data only:
      burns the least SOC-corrected fuel ending within 0.02 of the start (the mean of the grid's
      shifts within 0.1 % of the least);
   2. a least-squares line from the cycle's drive history at its end (exponentially weighted
-     means over 600 s of the positive cycle power and of the speed) to that shift;
-  3. on validation cycles (WLTP-C3 and generated crops of it, none of the benchmark's cycles):
+     means over 600 s of the positive cycle power and of the speed) to that shift; with
+     --stretch, half the training cycles are also played slower, 0.75-1 x in time (gentler
+     accelerations: driving like the gentle validation set's, which the generator's compression
+     alone never gives);
+  3. on validation cycles (none of the benchmark's cycles): `wltp`, WLTP-C3 and generated
+     crops of it (validation_cycles); `gentle`, generated gentle variants of its urban phases
+     (gentle_validation_cycles):
      A-ECMS; the best constant shift of the grid for that cycle (not causal: the ceiling of
      any price correction held over the cycle); A-ECMS at the cycle's hindsight shift (not
      causal: what the agent was trained toward); and A-ECMS
      with the line's estimate from the history so far added to s0 at every step (causal), as
      it is and shrunk early by the window's weight (1 - exp(-t / 600 s)).
-A-ECMS runs in experiment=cs's environment (scripts/results/price_estimator.txt was measured
-with its shield's hold, before the preset changed to fill). Printed per cycle: each one's SOC-corrected fuel as a share of A-ECMS's (A-ECMS / it x 100:
-above 100 is better than A-ECMS) and its end SOC - start. Output:
-scripts/results/price_estimator.txt.
+  4. with --test, once, for the setting chosen on validation (--stretch, shrunk): the benchmark's
+     five cycles (test data), A-ECMS and A-ECMS with the shrunk estimate, each as a share of
+     DP's SOC-corrected fuel (DP's from scripts/results/bench_cs_refs.csv, with A-ECMS's there
+     as a check that this A-ECMS is the bench's).
+A-ECMS runs in experiment=cs's environment (its shield's fill; the first run of this study, kept
+in scripts/results/price_estimator.txt below the fill runs, was measured with the hold). Printed
+per cycle: each one's SOC-corrected fuel as a share of A-ECMS's (A-ECMS / it x 100: above 100 is
+better than A-ECMS) and its end SOC - start. Output: scripts/results/price_estimator.txt.
 """
 
 from __future__ import annotations
@@ -112,25 +122,68 @@ def validation_cycles() -> list:
     return [base] + [crops(rng) for _ in range(3)] + [compressed(rng) for _ in range(2)]
 
 
+def gentle_validation_cycles() -> list:
+    """Gentle driving made from WLTP-C3's urban phases, with 0.5 m/s of smoothed speed noise
+    drawn from seed 2025: the low phase, the low and medium phases, the low phase played 0.8 x
+    as fast (gentler accelerations), the low phase twice, the low and medium phases at 0.85 x:
+    validation data like the benchmark's urban cycles, none of them."""
+    from hev_rl.sim.augment import add_speed_noise, compress_time
+    from hev_rl.sim.cycle import join_cycles
+    from hev_rl.simulate import resolve_cycle
+
+    low, low_medium = resolve_cycle("wltp_c3_low"), resolve_cycle("wltp_c3_low_medium")
+    rng = np.random.default_rng(2025)
+    shapes = [low, low_medium, compress_time(low, 0.8),
+              join_cycles([low, low], f"{low.name}*2"), compress_time(low_medium, 0.85)]
+    return [add_speed_noise(cyc, 0.5, 10, rng) for cyc in shapes]
+
+
+def training_sampler(base, stretch: bool):
+    """rng -> a training cycle (TRAINING), half of them then played 0.75-1 x as fast if
+    `stretch`."""
+    from hev_rl.sim.augment import compress_time, make_cycle_sampler
+
+    inner = make_cycle_sampler(base, TRAINING)
+
+    def sample(rng: np.random.Generator):
+        cyc = inner(rng)
+        if stretch and rng.random() < 0.5:
+            cyc = compress_time(cyc, float(rng.uniform(0.75, 1.0)))
+        return cyc
+
+    return sample
+
+
 def main() -> None:
     from hev_rl.optimal.aecms import aecms_reward, calibration, preset_configs
-    from hev_rl.sim.augment import make_cycle_sampler
     from hev_rl.simulate import resolve_cycle, resolve_vehicle
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vehicles", default="prius,sonata,cmax")
     parser.add_argument("--train-cycles", type=int, default=40)
+    parser.add_argument("--stretch", action="store_true",
+                        help="half the training cycles also played 0.75-1 x as fast")
+    parser.add_argument("--validation", default="wltp,gentle",
+                        help="validation sets, of: wltp, gentle")
+    parser.add_argument("--test", action="store_true",
+                        help="also the benchmark's five cycles (test data: run once)")
     args = parser.parse_args()
+    sets = {"wltp": validation_cycles, "gentle": gentle_validation_cycles}
+    chosen = args.validation.split(",")
+    unknown = [name for name in chosen if name not in sets]
+    if unknown:
+        parser.error(f"--validation {','.join(unknown)}: allowed {', '.join(sets)}")
     env_cfg, reward_cfg = preset_configs(False)
     base = resolve_cycle("wltp_c3")
-    validation = validation_cycles()
+    validation = [(name, cyc) for name in chosen for cyc in sets[name]()]
     print(f"# scripts/studies/price_estimator.py --vehicles {args.vehicles} --train-cycles "
-          f"{args.train_cycles}\n# SOC-corrected fuel as a share of A-ECMS's (A-ECMS / it x 100; "
+          f"{args.train_cycles}{' --stretch' if args.stretch else ''} --validation "
+          f"{args.validation}{' --test' if args.test else ''}\n# SOC-corrected fuel as a share of A-ECMS's (A-ECMS / it x 100; "
           "> 100 is better), (end SOC - start)")
     for vehicle in args.vehicles.split(","):
         veh = resolve_vehicle(vehicle)
         calibrated = aecms_reward(calibration(veh, False), reward_cfg)
-        sampler = make_cycle_sampler(base, TRAINING)
+        sampler = training_sampler(base, args.stretch)
         train_rng = np.random.default_rng(11)
         features, targets = [], []
         for _ in range(args.train_cycles):
@@ -144,8 +197,9 @@ def main() -> None:
         print(f"{vehicle:7s} training: {len(y)} cycles, hindsight shifts {y.min():+.2f}..{y.max():+.2f}; "
               f"shift = {coef[0]:+.3f} {coef[1]:+.3f} x power/10 kW {coef[2]:+.3f} x speed/10 m/s "
               f"(r2 {r2:.2f})", flush=True)
-        shares = {"best shift": [], "hindsight": [], "estimate": [], "shrunk": []}
-        for cyc in validation:
+        shares = {name: {"best shift": [], "hindsight": [], "estimate": [], "shrunk": []}
+                  for name in chosen}
+        for name, cyc in validation:
             h = history(veh, cyc)
             estimate = np.c_[np.ones(len(cyc)), h[:, 0] / 10.0, h[:, 1] / 10.0] @ coef
             own, best_kwh = hindsight_shift(veh, cyc, env_cfg, calibrated)
@@ -156,15 +210,51 @@ def main() -> None:
             d_soc = np.asarray(m["final_soc"] - m["init_soc"])
             share = 100.0 * fuel[0] / fuel
             best = 100.0 * fuel[0] / best_kwh
-            for key, value in zip(shares, [best, *share[1:]], strict=True):
-                shares[key].append(value)
+            for key, value in zip(shares[name], [best, *share[1:]], strict=True):
+                shares[name][key].append(value)
             print(f"{vehicle:7s} {cyc.name[:30]:30s} A-ECMS ({d_soc[0]:+.3f})  best shift: "
                   f"{best:6.2f}  hindsight "
                   f"{own:+.2f}: {share[1]:6.2f} ({d_soc[1]:+.3f})  estimate: {share[2]:6.2f} "
                   f"({d_soc[2]:+.3f})  shrunk: {share[3]:6.2f} ({d_soc[3]:+.3f})", flush=True)
-        print(f"{vehicle:7s} validation mean (worst): " + "  ".join(
-            f"{key} {np.mean(v):6.2f} ({np.min(v):6.2f}), above A-ECMS on {np.sum(np.array(v) > 100)}"
-            f" of {len(v)}" for key, v in shares.items()), flush=True)
+        for name in chosen:
+            print(f"{vehicle:7s} {name} validation mean (worst): " + "  ".join(
+                f"{key} {np.mean(v):6.2f} ({np.min(v):6.2f}), above A-ECMS on "
+                f"{np.sum(np.array(v) > 100)} of {len(v)}" for key, v in shares[name].items()),
+                flush=True)
+        if args.test:
+            test_shares(veh, vehicle, env_cfg, calibrated, coef)
+
+
+BENCH_CYCLES = ("wltp_c3", "udds", "hwfet", "nedc", "us06")
+BENCH_REFS = "scripts/results/bench_cs_refs.csv"
+
+
+def test_shares(veh, vehicle: str, env_cfg, calibrated, coef) -> None:
+    """The benchmark's cycles (test data), once: A-ECMS and A-ECMS with the shrunk estimate as
+    shares of DP's SOC-corrected fuel, and the bench's own A-ECMS share beside them."""
+    import pandas as pd
+
+    from hev_rl.simulate import resolve_cycle
+
+    refs = pd.read_csv(BENCH_REFS).set_index(["vehicle", "cycle", "strategy"])
+    rows = []
+    for name in BENCH_CYCLES:
+        cyc = resolve_cycle(name)
+        h = history(veh, cyc)
+        estimate = np.c_[np.ones(len(cyc)), h[:, 0] / 10.0, h[:, 1] / 10.0] @ coef
+        m = aecms_runs(veh, cyc, env_cfg, calibrated,
+                       np.stack([np.zeros(len(cyc)), estimate * h[:, 2]]))
+        fuel = np.asarray(m["soc_corrected_fuel_kwh"])
+        d_soc = np.asarray(m["final_soc"] - m["init_soc"])
+        dp = float(refs.loc[(vehicle, name, "dp"), "soc_corrected_fuel_kwh"])
+        bench = float(refs.loc[(vehicle, name, "aecms"), "soc_corrected_fuel_kwh"])
+        rows.append(100.0 * dp / fuel)
+        print(f"{vehicle:7s} test {name:8s} share of DP: A-ECMS {100 * dp / fuel[0]:6.2f} "
+              f"(bench's {100 * dp / bench:6.2f}, {d_soc[0]:+.3f})  shrunk estimate "
+              f"{100 * dp / fuel[1]:6.2f} ({d_soc[1]:+.3f})", flush=True)
+    shares = np.array(rows)
+    print(f"{vehicle:7s} test mean: A-ECMS {shares[:, 0].mean():6.2f}  shrunk estimate "
+          f"{shares[:, 1].mean():6.2f}", flush=True)
 
 
 if __name__ == "__main__":
