@@ -1,6 +1,7 @@
 # hev-rl optimal: the best power split on the same loop, by dynamic programming or ECMS.
 # The action is the agent's: engine power / cycle power in [0, env.a_max] (ACTION mode), so the
-# optimum bounds what the agent can reach. Only env.a_max and env.cs_soc_margin are read here.
+# optimum bounds what the agent can reach. Only env.a_max and env.cs_soc_margin are read here
+# (another env setting is refused: hev_rl.optimal.command.ENV_READ).
 defaults:
   - vehicle: prius
   - cycle: wltp_c3

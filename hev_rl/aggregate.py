@@ -9,9 +9,13 @@ A training run without checkpoints/final.pt, a run folder without its metrics, o
 files cannot be read, is skipped and listed with the reason; so is a job a sweep's index marks
 failed or unfinished.
 
-Rows are grouped by experiment, vehicle, cycle and strategy; for each metric the table gives the
-number of seeds, mean, standard deviation, IQM and 95 % stratified-bootstrap intervals of the
-mean and the IQM (hev_rl/stats.py). Written: report.csv (one row per group and metric),
+Rows are grouped by experiment, vehicle, set-up, cycle and strategy; for each metric the table
+gives the number of seeds (distinct seeds; n_runs counts a seed run twice twice, and report.md
+lists such repeats), mean, standard deviation, IQM and 95 % stratified-bootstrap intervals of
+the mean and the IQM (hev_rl/stats.py). The set-up keeps apart runs of one experiment and
+vehicle whose configs differ in more than their seed and run folder (another train.episodes,
+say): its label is the settings that differ ("" where they do not), so that runs trained
+otherwise are never pooled as seeds. Written: report.csv (one row per group and metric),
 report.md, learning_curves.png (training runs: evaluation energy per episode, mean and interval
 over seeds) and optimum_share.png (share of the DP optimum per vehicle and cycle, when present).
 """
@@ -32,9 +36,14 @@ from hev_rl import runs
 from hev_rl.errors import HevRlError
 
 METRICS = ("soc_corrected_fuel_kwh", "total_kwh", "optimum_share_pct", "max_speed_miss_mps")
-GROUP_KEYS = ["experiment", "vehicle", "cycle", "strategy"]
-STAT_COLUMNS = ["n_seeds", "mean", "std", "iqm", "ci_low", "ci_high", "iqm_ci_low",
+GROUP_KEYS = ["experiment", "vehicle", "setup", "cycle", "strategy"]
+STAT_COLUMNS = ["n_seeds", "n_runs", "mean", "std", "iqm", "ci_low", "ci_high", "iqm_ci_low",
                 "iqm_ci_high"]
+# Settings that differ between seeds of one set-up without changing it.
+RUN_ONLY = {"seed", "run_dir", "train.progress", "train.tensorboard", "train.resume",
+            "train.interrupt_at_step"}
+# A set-up label names at most this many of the settings that differ.
+SETUP_LABEL_KEYS = 3
 CURVE_METRIC = "total_kwh"
 
 
@@ -74,6 +83,47 @@ def _label(cfg: DictConfig) -> tuple[str, str]:
     return experiment, str(vehicle)
 
 
+def _setup(cfg: DictConfig) -> str:
+    """A run's config less what differs between seeds of one set-up (RUN_ONLY), flattened to
+    dotted keys, as JSON."""
+    from hev_rl.config import flat_config
+
+    return json.dumps(flat_config(cfg, RUN_ONLY), sort_keys=True, default=str)
+
+
+def label_setups(rows: list[dict[str, Any]]) -> None:
+    """Set each row's `setup`: "" where every run of its experiment and vehicle has one set-up,
+    else the settings in which its run's differs from the others' (k=v, ...)."""
+    by_group: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for row in rows:
+        by_group.setdefault((row["experiment"], row["vehicle"]), []).append(row)
+    for group in by_group.values():
+        setups = {row["_setup"]: json.loads(row["_setup"]) for row in group}
+        keys = sorted({k for flat in setups.values() for k in flat
+                       if len({json.dumps(f.get(k), default=str) for f in setups.values()}) > 1})
+        for row in group:
+            flat = setups[row["_setup"]]
+            shown = [f"{k}={flat.get(k, '-')}" for k in keys[:SETUP_LABEL_KEYS]]
+            more = len(keys) - SETUP_LABEL_KEYS
+            row["setup"] = ", ".join(shown) + (f", +{more} more" if more > 0 else "")
+
+
+def repeated_seeds(rows: list[dict[str, Any]]) -> list[str]:
+    """Groups in which one seed was run more than once: 'experiment vehicle [setup]: seed S
+    x N'."""
+    if not rows:
+        return []
+    frame = pd.DataFrame(rows).drop_duplicates(["run_dir"])
+    notes = []
+    for (experiment, vehicle, setup), group in frame.groupby(
+            ["experiment", "vehicle", "setup"], sort=True):
+        counts = group.seed.value_counts()
+        for seed, n in counts[counts > 1].sort_index().items():
+            notes.append(f"{experiment} {vehicle}" + (f" [{setup}]" if setup else "")
+                         + f": seed {seed} run {n} times")
+    return notes
+
+
 def read_run(folder: Path, out: Collected) -> None:
     from hev_rl.config import load_run_config
 
@@ -84,7 +134,8 @@ def read_run(folder: Path, out: Collected) -> None:
         return
     experiment, vehicle = _label(cfg)
     seed = cfg.get("seed")
-    base = {"experiment": experiment, "vehicle": vehicle, "seed": seed, "run_dir": str(folder)}
+    base = {"experiment": experiment, "vehicle": vehicle, "seed": seed, "run_dir": str(folder),
+            "_setup": _setup(cfg)}
     try:
         if "agent" in cfg and "train" in cfg:
             if not (folder / "checkpoints" / "final.pt").is_file():
@@ -100,7 +151,8 @@ def read_run(folder: Path, out: Collected) -> None:
                 out.rows.append({**base, "cycle": _cycle_name(cfg), "strategy": "rl_final",
                                  **{k: last.get(k, np.nan) for k in METRICS}})
             out.curves.append(metrics.assign(**{k: base[k] for k in ("experiment", "vehicle")},
-                                             cycle=_cycle_name(cfg), run_dir=str(folder)))
+                                             _setup=base["_setup"], cycle=_cycle_name(cfg),
+                                             run_dir=str(folder)))
         else:
             path = folder / "metrics.json"
             if not path.is_file():
@@ -135,6 +187,10 @@ def collect(dirs: Sequence[Path]) -> Collected:
         for folder in find_run_folders(directory):
             if str(folder.resolve()) not in indexed:
                 read_run(folder, out)
+    label_setups(out.rows)
+    labels = {row["_setup"]: row["setup"] for row in out.rows}
+    for k, curve in enumerate(out.curves):
+        out.curves[k] = curve.assign(setup=curve["_setup"].map(labels).fillna(""))
     return out
 
 
@@ -152,24 +208,33 @@ def summarize_rows(rows: list[dict[str, Any]], reps: int, seed: int, confidence:
             if metric not in group or not np.isfinite(group[metric].astype(float)).any():
                 continue
             stats = summarize(group[metric].to_numpy(dtype=float), reps, rng, confidence)
+            finite = group[np.isfinite(group[metric].astype(float))]
             records.append({**dict(zip(GROUP_KEYS, key, strict=True)), "metric": metric,
-                            "n_seeds": stats.pop("n"), **stats})
+                            "n_seeds": int(finite.seed.nunique()), "n_runs": stats.pop("n"),
+                            **stats})
     return pd.DataFrame(records, columns=[*GROUP_KEYS, "metric", *STAT_COLUMNS])
 
 
-def markdown(table: pd.DataFrame, skipped: list[tuple[str, str]], confidence: float) -> str:
+def markdown(table: pd.DataFrame, skipped: list[tuple[str, str]], confidence: float,
+             repeats: Sequence[str] = ()) -> str:
     pct = f"{100 * confidence:g} %"
     lines = ["# hev-rl report", ""]
+    if repeats:
+        lines += ["## Seeds run more than once", "",
+                  "Each run counts in the statistics; n_seeds counts the distinct seeds.", ""]
+        lines += [f"- {note}" for note in repeats] + [""]
     for metric in METRICS:
         part = table[table.metric == metric]
         if part.empty:
             continue
         lines += [f"## {metric}", "",
-                  f"| experiment | vehicle | cycle | strategy | seeds | mean | std | IQM | "
-                  f"mean {pct} CI | IQM {pct} CI |", "|---|---|---|---|---|---|---|---|---|---|"]
+                  f"| experiment | vehicle | set-up | cycle | strategy | seeds | mean | std | "
+                  f"IQM | mean {pct} CI | IQM {pct} CI |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in part.itertuples():
-            lines.append(f"| {r.experiment} | {r.vehicle} | {r.cycle} | {r.strategy} | "
-                         f"{r.n_seeds} | {r.mean:.4f} | {r.std:.4f} | {r.iqm:.4f} | "
+            seeds = f"{r.n_seeds}" + (f" ({r.n_runs} runs)" if r.n_runs != r.n_seeds else "")
+            lines.append(f"| {r.experiment} | {r.vehicle} | {r.setup or '-'} | {r.cycle} | "
+                         f"{r.strategy} | {seeds} | {r.mean:.4f} | {r.std:.4f} | {r.iqm:.4f} | "
                          f"[{r.ci_low:.4f}, {r.ci_high:.4f}] | "
                          f"[{r.iqm_ci_low:.4f}, {r.iqm_ci_high:.4f}] |")
         lines.append("")
@@ -187,15 +252,16 @@ def plot_learning_curves(curves: list[pd.DataFrame], reps: int, seed: int, confi
     frame = pd.concat(curves, ignore_index=True)
     rng = np.random.default_rng(seed)
     fig, ax = plt.subplots(figsize=(7, 4))
-    for (experiment, vehicle, cycle), group in frame.groupby(["experiment", "vehicle", "cycle"]):
+    for (experiment, vehicle, setup, cycle), group in frame.groupby(
+            ["experiment", "vehicle", "setup", "cycle"]):
         by_episode = group.groupby("episode")[CURVE_METRIC]
         episodes = np.array(sorted(by_episode.groups))
         centre = by_episode.mean().loc[episodes].to_numpy()
         bands = np.array([stratified_bootstrap_ci(by_episode.get_group(e).to_numpy(), mean,
                                                   reps, rng, confidence) for e in episodes])
         seeds = group.run_dir.nunique()
-        line, = ax.plot(episodes, centre, "o-", label=f"{vehicle} on {cycle} ({experiment}, "
-                                                      f"{seeds} seeds)")
+        line, = ax.plot(episodes, centre, "o-", label=f"{vehicle} on {cycle} ({experiment}"
+                        + (f", {setup}" if setup else "") + f", {seeds} runs)")
         ax.fill_between(episodes, bands[:, 0], bands[:, 1], color=line.get_color(), alpha=0.2)
     ax.set_xlabel("episode")
     ax.set_ylabel(f"{CURVE_METRIC} (evaluation, kWh)")
@@ -242,7 +308,8 @@ def report(dirs: Sequence[Path], cfg: DictConfig) -> tuple[pd.DataFrame, Collect
     runs.check_creatable(out_dir, "out_dir")
     table = summarize_rows(collected.rows, reps, seed, confidence)
     runs.write_frame(out_dir / "report.csv", table)
-    runs.write_atomic(out_dir / "report.md", markdown(table, collected.skipped, confidence))
+    runs.write_atomic(out_dir / "report.md", markdown(table, collected.skipped, confidence,
+                                                      repeated_seeds(collected.rows)))
     if collected.curves:
         runs.save_figure(plot_learning_curves(collected.curves, reps, seed, confidence),
                          out_dir / "learning_curves.png")

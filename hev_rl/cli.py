@@ -189,7 +189,9 @@ def train(overrides: list[str] | None = OVERRIDES, show_cfg: bool = CFG,
     try:
         run_dir = run_training(cfg, overrides or [])
     except TrainingInterrupted as stop:
-        typer.echo(f"{stop}; checkpoint and metrics saved. Continue with: "
+        saved = ("checkpoint and metrics saved" if (Path(stop.run_dir) / "metrics.csv").is_file()
+                 else "checkpoint saved (no episode finished yet, so no metrics.csv)")
+        typer.echo(f"{stop}; {saved}. Continue with: "
                    f"hev-rl train train.resume={stop.run_dir}", err=True)
         typer.echo(str(stop.run_dir))
         raise typer.Exit(130) from None
@@ -211,13 +213,15 @@ def transfer(
     run: Path | None = typer.Option(None, "--run", help="Training run folder (default: the "
                                     "latest finished run under outputs/train)."),
     optimal: bool = typer.Option(False, "--optimal/--no-optimal",
-                                 help="Also DP and ECMS on each cycle, and RL's share of the optimum;"
-                                 " from full, the utility-factor-weighted fuel (SAE J2841)."),
+                                 help="Also DP, ECMS (s bisected on each cycle) and A-ECMS (causal,"
+                                 " no training) on each cycle, and RL's share of the optimum; from"
+                                 " full, the utility-factor-weighted fuel (SAE J2841)."),
 ) -> None:
     """Transfer test: a trained run's policies and the rule-based strategy on other cycles.
 
     Evaluates the episode-1 and final checkpoints and the rule-based strategy on the training
-    cycle and each listed cycle; writes transfer.csv and transfer.png into the run folder.
+    cycle and each listed cycle; writes transfer.csv and transfer.png into the run folder (an
+    earlier transfer's pair is kept there, renamed transfer_<time>.csv and .png).
     """
     from hev_rl.optimal import balance_note
     from hev_rl.report import format_table
@@ -250,7 +254,8 @@ def report(
 ) -> None:
     """Seed statistics over run folders: mean, std, IQM and 95 % stratified-bootstrap intervals.
 
-    Groups by experiment, vehicle, cycle and strategy; writes report.csv, report.md and figures
+    Groups by experiment, vehicle, set-up (the settings in which runs differ beyond their seed),
+    cycle and strategy; writes report.csv, report.md and figures
     (learning curves with bands over seeds, share of DP) into the folder (out_dir=DIR, else the
     one folder given, else outputs/report/<time>), the last line printed. Unfinished or broken
     runs are skipped and listed. Example: hev-rl report outputs/multirun/<time>
@@ -264,10 +269,16 @@ def report(
     table, collected, out_dir = run_report(folders, cfg)
     for folder, reason in collected.skipped:
         typer.echo(f"skipped {folder}: {reason}", err=True)
+    from hev_rl.aggregate import repeated_seeds
+
+    for note in repeated_seeds(collected.rows):
+        typer.echo(f"note: {note} (each run counts; n_seeds counts distinct seeds)", err=True)
     shown = table[table.metric.isin(["soc_corrected_fuel_kwh", "total_kwh", "optimum_share_pct",
                                      "max_speed_miss_mps"])]
     columns = ["experiment", "vehicle", "cycle", "strategy", "metric", "n_seeds", "mean", "std",
                "iqm", "ci_low", "ci_high"]
+    if (shown.setup != "").any():
+        columns.insert(2, "setup")
     typer.echo(format_table(shown.to_dict("records"), columns, digits=4))
     typer.echo(str(out_dir))
 
@@ -299,7 +310,10 @@ def tune(overrides: list[str] | None = OVERRIDES, show_cfg: bool = CFG) -> None:
         best = study.best_trial
         typer.echo(f"best: trial {best.number}, objective {best.value:.4f}, "
                    + ", ".join(f"{k}={v:.4g}" for k, v in best.params.items())
-                   + f"; train with: hev-rl train reward={run_folder(cfg) / 'best_reward.yaml'}")
+                   + "; train with: hev-rl train "
+                   + ("" if cfg.experiment_name == "default" else
+                      f"experiment={cfg.experiment_name} ")
+                   + f"reward={run_folder(cfg) / 'best_reward.yaml'}")
     typer.echo(str(folder))
 
 
@@ -314,8 +328,10 @@ def vehicles(all_rows: bool = typer.Option(False, "--all", help="List every FAST
     typer.echo("configs (vehicle=NAME):")
     for name in vehicle_names():
         row = db.loc[int(load_group_config("vehicle", name).db_id)]
-        typer.echo(f"  {name:8s} db_id={int(row['selection']):<3d} {row['Scenario name']} "
-                   f"({row['veh_pt_type']})")
+        scenario, kind = str(row["Scenario name"]), str(row["veh_pt_type"])
+        # some DB names already end in their type ("2016 FORD C-MAX (PHEV)")
+        shown = scenario if scenario.endswith(f"({kind})") else f"{scenario} ({kind})"
+        typer.echo(f"  {name:8s} db_id={int(row['selection']):<3d} {shown}")
     if all_rows:
         typer.echo("FASTSim DB rows (vehicle.db_id=N):")
         for _, row in db.iterrows():

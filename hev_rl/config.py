@@ -229,7 +229,11 @@ def _one_line(exc: Exception) -> str:
         # Hydra may append its search path ("provider=..., path=..."): not options
         options = [o for o in options if not o.startswith(("provider=", "Config search path"))]
         options = list(dict.fromkeys(options))
-        return f"{message}; allowed: {', '.join(options)}" if options else message
+        hint = ""
+        if "hydra/launcher/" in message:
+            # the joblib and submitit launchers are plug-ins of the [sweep] extra
+            hint = "; the joblib and submitit launchers need: pip install -e '.[sweep]'"
+        return (f"{message}; allowed: {', '.join(options)}" if options else message) + hint
     return message.replace("\t", " ")
 
 
@@ -323,3 +327,19 @@ def load_run_config(path: Path) -> DictConfig:
 
 def to_yaml(cfg: DictConfig) -> str:
     return OmegaConf.to_yaml(cfg, resolve=True)
+
+
+def flat_config(cfg: Any, exclude: set[str] | frozenset[str] = frozenset()) -> dict[str, Any]:
+    """A config's leaves as {dotted key: value} (resolved), less the keys in `exclude`: what a
+    run's set-up is, to compare two (hev_rl.tune's studies, hev_rl.aggregate's set-ups)."""
+    flat: dict[str, Any] = {}
+
+    def walk(node: Any, prefix: str) -> None:
+        if isinstance(node, dict):
+            for key, value in node.items():
+                walk(value, f"{prefix}.{key}" if prefix else str(key))
+        elif prefix not in exclude:
+            flat[prefix] = node
+
+    walk(OmegaConf.to_container(cfg, resolve=True), "")
+    return flat

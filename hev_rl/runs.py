@@ -72,6 +72,7 @@ def staged_dir(final: Path) -> Iterator[Path]:
     final = check_new_run_dir(Path(final))
     final.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
+    _as_if_created(staging, 0o777)
     try:
         yield staging
     except BaseException:
@@ -89,6 +90,7 @@ def write_atomic(path: Path, data: str | bytes) -> None:
     mode = "wb" if isinstance(data, bytes) else "w"
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
+        _as_if_created(Path(tmp), 0o666)
         with os.fdopen(fd, mode) as handle:
             handle.write(data)
         os.replace(tmp, path)
@@ -96,6 +98,32 @@ def write_atomic(path: Path, data: str | bytes) -> None:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def keep_previous(path: Path) -> Path | None:
+    """Rename an existing `path` to <stem>_<its modification time><suffix> (a counter added
+    if that is taken), so that the file about to be written there does not replace it; returns
+    the new name, or None if there was nothing."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    stamp = dt.datetime.fromtimestamp(path.stat().st_mtime).strftime("%Y%m%d-%H%M%S")
+    target = path.with_name(f"{path.stem}_{stamp}{path.suffix}")
+    k = 1
+    while target.exists():
+        target = path.with_name(f"{path.stem}_{stamp}_{k}{path.suffix}")
+        k += 1
+    os.replace(path, target)
+    return target
+
+
+def _as_if_created(path: Path, mode: int) -> None:
+    """Give a temporary file or folder the permissions an ordinary open() or mkdir() would
+    (`mode` less the process's umask): tempfile makes them private (0600, 0700), and a run
+    folder or result renamed from one would stay unreadable to the user's group and others."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, mode & ~umask)
 
 
 def write_json(path: Path, payload: Any) -> None:

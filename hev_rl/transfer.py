@@ -148,7 +148,7 @@ def evaluate_strategies(run: TrainedRun, cyc: Cycle, optimal: bool = False
 def transfer(run_dir: Path, cycles: Sequence[str], optimal: bool = False, figures: bool = True
              ) -> tuple[pd.DataFrame, dict[str, dict[str, Result]]]:
     """Evaluate on the training cycle and `cycles`; write transfer.csv and (unless `figures` is
-    false) transfer.png, and with `optimal` strategies_<cycle>.png (SOC and engine operating
+    false) transfer.png (an earlier transfer's are kept, renamed transfer_<time>.csv/.png), and with `optimal` strategies_<cycle>.png (SOC and engine operating
     points of rule, RL, DP, ECMS). transfer.csv's q_std is the RL checkpoints' MC-dropout spread
     of Q along their trajectory (empty for the other strategies)."""
     run = open_run(run_dir)
@@ -170,10 +170,13 @@ def transfer(run_dir: Path, cycles: Sequence[str], optimal: bool = False, figure
         frame = add_share_of_optimum(frame, charge_sustaining=charge_sustaining)
         if not charge_sustaining:
             frame = add_utility_factor_fuel(frame, run, targets, all_results)
+    runs.keep_previous(run.run_dir / "transfer.csv")
     runs.write_frame(run.run_dir / "transfer.csv", frame)
     if not figures:
         return frame, all_results
     from hev_rl.report import plot_transfer, plot_trip
+
+    runs.keep_previous(run.run_dir / "transfer.png")
 
     runs.save_figure(plot_transfer(all_results, f"{run.vehicle.scenario_name}: trained on "
                                                 f"{run.cycle.name}"),

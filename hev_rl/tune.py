@@ -247,6 +247,53 @@ def load_study(cfg: DictConfig):
                                load_if_exists=True)
 
 
+# What a call may change on a study it shares with others: how many trials it adds and where, how
+# it shows them. Everything else defines the objective, and trials scored on different ones
+# cannot be ranked together.
+_CALL_ONLY = {"seed", "run_dir", "tune.study_name", "tune.storage", "tune.n_trials",
+              "tune.n_jobs", "tune.heartbeat_interval_s", "tune.grace_period_s", "tune.max_retry",
+              "tune.n_startup_trials", "tune.pruner.n_startup_trials",
+              "tune.pruner.n_warmup_steps",
+              "train.progress", "train.tensorboard", "train.resume", "train.interrupt_at_step"}
+SETUP_ATTR = "hev_rl_setup"
+
+
+def study_setup(cfg: DictConfig) -> dict[str, Any]:
+    """The settings that define a study's objective: the composed config, flattened to dotted
+    keys, less what a call may change (_CALL_ONLY)."""
+    from hev_rl.config import flat_config
+
+    return flat_config(cfg, _CALL_ONLY)
+
+
+def check_study_setup(study, cfg: DictConfig) -> None:
+    """Refuse a call whose set-up differs from the one the study's trials were scored on (their
+    objectives would be ranked together, and best_reward.yaml mix the two); a new study, or one
+    made before set-ups were recorded, takes this call's."""
+    import json
+
+    mine = study_setup(cfg)
+    recorded = study.user_attrs.get(SETUP_ATTR)
+    if recorded is None:
+        study.set_user_attr(SETUP_ATTR, json.dumps(mine, sort_keys=True, default=str))
+        return
+    theirs = json.loads(recorded)
+    mine = json.loads(json.dumps(mine, sort_keys=True, default=str))
+    # what names a set-up first (the preset, the vehicle, the cycle), then the rest
+    first = ("experiment_name", "vehicle.", "cycle.", "reward.type", "tune.objective")
+    differ = sorted((k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k)),
+                    key=lambda k: (next((n for n, p in enumerate(first) if k.startswith(p)),
+                                        len(first)), k))
+    if not differ:
+        return
+    shown = ", ".join(f"{k}: {theirs.get(k, '(absent)')!r} there, {mine.get(k, '(absent)')!r} here"
+                      for k in differ[:3])
+    more = f" and {len(differ) - 3} more" if len(differ) > 3 else ""
+    raise HevRlError(f"tune.study_name={cfg.tune.study_name!r} holds trials of another set-up "
+                     f"({shown}{more}); give this one its own tune.study_name=NAME, or repeat the "
+                     "study's settings")
+
+
 def sample_reward(trial, cfg: DictConfig) -> dict[str, float]:
     """The reward config of a trial: the base reward with the searched coefficients drawn."""
     reward = OmegaConf.to_container(cfg.reward, resolve=True)
@@ -387,7 +434,8 @@ def tune(cfg: DictConfig) -> Path:
     """Run `tune.n_trials` more trials of the study; write the study's outputs; return the folder."""
     check_tune_config(cfg)
     folder = run_folder(cfg)
-    load_study(cfg)  # create (or check) the study before any worker starts, or anything is made
+    # create (or check) the study before any worker starts, or anything is made
+    check_study_setup(load_study(cfg), cfg)
     folder.mkdir(parents=True, exist_ok=True)
     shares = split_trials(int(cfg.tune.n_trials), int(cfg.tune.n_jobs))
     if len(shares) == 1:

@@ -83,6 +83,15 @@ def test_bad_values_every_command(args, message, tmp_path):
      "train.cycle_augment.noise_smoothing_s=-1: must be a whole number of seconds >= 1"),
     (["optimal", "cs_soc_tol=1"], "cs_soc_tol=1: a SOC share, must be below 1"),
     (["optimal", "env.cs_soc_margin=5"], "env.cs_soc_margin=5: a SOC share, must be below 1"),
+    # env settings the benchmarks do not read are refused, not ignored
+    (["optimal", "env.init_soc=cs"], "env.init_soc=cs is not read by hev-rl optimal, which "
+                                     "reads only env.a_max and env.cs_soc_margin: the start is "
+                                     "the command's own init_soc"),
+    (["optimal", "env.shield=fill"], "env.shield=fill is not read by hev-rl optimal"),
+    # a launcher that is not installed names the extra that brings them
+    (["train", "-m", "hydra/launcher=nope", "seed=0,1"],
+     "Could not find 'hydra/launcher/nope'; allowed: basic"),
+    (["train", "-m", "hydra/launcher=nope", "seed=0,1"], "need: pip install -e '.[sweep]'"),
     (["tune", "tune.heartbeat_interval_s=0"], "tune.heartbeat_interval_s=0: must be a whole"),
     (["tune", "tune.grace_period_s=10"], "tune.grace_period_s=10: must be a whole number of "
                                          "seconds above tune.heartbeat_interval_s (30)"),

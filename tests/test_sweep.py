@@ -230,3 +230,30 @@ def test_report_over_seeds_matches_the_runs_and_refuses_bad_input(tiny_cycle, tm
         out = runner.invoke(app, ["report", *args])
         assert out.exit_code == 2 and message in out.stderr, out.output
         assert "Traceback" not in out.output
+
+
+def test_report_keeps_set_ups_apart_and_counts_distinct_seeds(cycle_head, tmp_path):
+    """Runs trained otherwise (here one more episode) are not pooled as seeds of one set-up, and
+    a seed run twice counts once in n_seeds, twice in n_runs, and is named in report.md."""
+    # long enough to draw energy (UDDS's first minute is mostly idle)
+    cycle = cycle_head(tmp_path, "udds", 200, "udds200")
+
+    def run(name: str, *extra: str) -> Path:
+        return train(compose("train", [*tiny_training(cycle), f"run_dir={tmp_path / name}",
+                                       *extra]))
+
+    folders = [run("a0", "seed=0"), run("a0_again", "seed=0"), run("a1", "seed=1"),
+               run("b0", "seed=0", "train.episodes=2")]
+    out = runner.invoke(app, ["report", *map(str, folders), f"out_dir={tmp_path / 'rep'}"])
+    assert out.exit_code == 0, out.output
+    assert "seed 0 run 2 times" in out.stderr
+    table = pd.read_csv(tmp_path / "rep" / "report.csv", keep_default_na=False)
+    energy = table[table.metric == "total_kwh"].set_index("setup")
+    assert set(energy.index) == {"train.episodes=1", "train.episodes=2"}
+    one, two = energy.loc["train.episodes=1"], energy.loc["train.episodes=2"]
+    assert (one.n_seeds, one.n_runs, two.n_seeds, two.n_runs) == (2, 3, 1, 1)
+    finals = [pd.read_csv(f / "metrics.csv").total_kwh.iloc[-1] for f in folders]
+    assert one["mean"] == pytest.approx(np.mean(finals[:3]), rel=1e-12)
+    assert two["mean"] == pytest.approx(finals[3], rel=1e-12)
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "prius [train.episodes=1]: seed 0 run 2 times" in md and "| 2 (3 runs) |" in md

@@ -204,3 +204,21 @@ def test_references_are_solved_once_per_vehicle_cycle_and_start(monkeypatch):
     key = transfer_module._reference_key(prius, cyc, 0.3, "aecms")
     monkeypatch.setattr(aecms, "aecms_settings", lambda: {"yet another": "grid"})
     assert transfer_module._reference_key(prius, cyc, 0.3, "aecms") != key   # A-ECMS's own
+
+
+def test_a_second_transfer_keeps_the_first_ones_table(trained, tmp_path):
+    """A quick transfer after a slow one does not lose the slow one's results: the earlier
+    transfer.csv and transfer.png are renamed beside the new ones, their content unchanged."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(trained[0], run, ignore=shutil.ignore_patterns("transfer*"))
+    first = runner.invoke(app, ["transfer", "--run", str(run), "--cycles", "nedc"])
+    assert first.exit_code == 0, first.output
+    first_table = (run / "transfer.csv").read_text()
+    second = runner.invoke(app, ["transfer", "--run", str(run), "--cycles", "hwfet"])
+    assert second.exit_code == 0, second.output
+    assert "hwfet" in pd.read_csv(run / "transfer.csv").cycle.tolist()
+    kept = sorted(run.glob("transfer_*.csv"))
+    assert len(kept) == 1 and kept[0].read_text() == first_table
+    assert len(sorted(run.glob("transfer_*.png"))) == 1

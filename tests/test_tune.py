@@ -126,8 +126,10 @@ def _training_trial(run: Path, short_cycle: Path, proc: subprocess.Popen):
 @pytest.mark.slow  # 10-25 s: kept out of the 4-minute default run
 def test_a_killed_worker_leaves_the_study_consistent(short_cycle, tmp_path):
     run = tmp_path / "killed"
-    # a long trial (many episodes) so that it is surely running when the worker is killed
-    proc = cli(*overrides(short_cycle, run, "tune.n_trials=1", "train.episodes=200"))
+    # a long trial (many episodes) so that it is surely running when the worker is killed; the
+    # resumed call repeats the set-up (a study refuses trials scored on another)
+    long = "train.episodes=60"
+    proc = cli(*overrides(short_cycle, run, "tune.n_trials=1", long))
     killed = _training_trial(run, short_cycle, proc)
     assert killed is not None, "the worker ended before its trial trained: " + proc.communicate()[1]
     proc.send_signal(signal.SIGKILL)
@@ -135,8 +137,8 @@ def test_a_killed_worker_leaves_the_study_consistent(short_cycle, tmp_path):
     # past the grace period (3 s) after the last heartbeat: the trial is stale. A sleep bounds
     # this from below, so a busy machine cannot make it too short.
     time.sleep(4)
-    tune(compose("tune", overrides(short_cycle, run, "tune.n_trials=1")))
-    trials = states(run, short_cycle=short_cycle)
+    tune(compose("tune", overrides(short_cycle, run, "tune.n_trials=1", long)))
+    trials = states(run, long, short_cycle=short_cycle)
     by_state = {s: [t for t in trials if t.state == s] for s in optuna.trial.TrialState}
     assert not by_state[optuna.trial.TrialState.RUNNING]
     failed = by_state[optuna.trial.TrialState.FAIL]
@@ -310,3 +312,25 @@ def test_cs_study_searches_the_equivalent_fuel_coefficients(short_cycle, tmp_pat
     assert trials.state.iloc[0] == "COMPLETE"
     # The value is % above DP: a policy can come close to the optimum but not beat it by much.
     assert trials.value.iloc[0] > -1.0
+
+
+def test_a_study_refuses_a_call_of_another_set_up(tmp_path):
+    """Trials scored on one vehicle, experiment or reward cannot be ranked with another's: a
+    call that differs from the study's recorded set-up is refused before any trial; what a
+    call may change (its trial count, workers, seed) is accepted."""
+    from hev_rl.errors import HevRlError
+    from hev_rl.tune import check_study_setup
+
+    def check(*extra: str) -> None:
+        cfg = compose("tune", [f"run_dir={tmp_path / 'study'}", *extra])
+        check_study_setup(load_study(cfg), cfg)
+
+    check()  # a new study records this set-up
+    check("tune.n_trials=3", "tune.n_jobs=2", "seed=4", "train.progress=false")
+    with pytest.raises(HevRlError, match=r"holds trials of another set-up \(vehicle\.[^:]*: "):
+        check("vehicle=volt")
+    with pytest.raises(HevRlError, match="experiment_name: 'default' there, 'cs' here"):
+        check("experiment=cs")
+    with pytest.raises(HevRlError, match=r"train\.episodes: 10 there, 3 here"):
+        check("train.episodes=3")
+    check("tune.study_name=other", f"run_dir={tmp_path / 'other'}", "vehicle=volt")  # its own

@@ -7,6 +7,27 @@ from pathlib import Path
 from hev_rl.optimal import OptimalResult, check_method, solve
 from hev_rl.optimal.problem import make_problem, settings_from_config
 
+# The env settings the benchmarks read: DP and ECMS solve on the ACTION grid [0, a_max], and A-ECMS
+# runs in its preset's environment (conf/experiment/cs.yaml, trip.yaml), not the command's.
+ENV_READ = ("a_max", "cs_soc_margin")
+
+
+def check_env_read(env_cfg) -> None:
+    """Refuse an env setting that `hev-rl optimal` would silently ignore."""
+    from hev_rl.conf_files import load_group_config
+    from hev_rl.errors import HevRlError
+
+    default = load_group_config("env", "default")
+    ignored = [key for key in env_cfg
+               if key not in ENV_READ and env_cfg[key] != default.get(key)]
+    if not ignored:
+        return
+    key = ignored[0]
+    hint = (": the start is the command's own init_soc (init_soc=cs for charge sustaining)"
+            if key == "init_soc" else "")
+    raise HevRlError(f"env.{key}={env_cfg[key]} is not read by hev-rl optimal, which reads "
+                     f"only env.{' and env.'.join(ENV_READ)}{hint}")
+
 
 def optimal_from_config(cfg) -> tuple[OptimalResult, Path]:
     """Run `cfg.method` and write config.yaml (resolved), metrics.json, traces.csv (one row per
@@ -18,6 +39,7 @@ def optimal_from_config(cfg) -> tuple[OptimalResult, Path]:
     from hev_rl.simulate import simulate
 
     method = check_method(cfg.method)
+    check_env_read(cfg.env)
     settings = settings_from_config(cfg)
     veh = vehicle_from_config(cfg.vehicle)
     cyc = cycle_from_config(cfg.cycle)

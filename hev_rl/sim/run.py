@@ -38,7 +38,8 @@ def check_init_soc(veh: Vehicle, init_soc: float) -> float:
     try:
         value = float(init_soc)
     except (TypeError, ValueError):
-        raise HevRlError(f"init_soc={init_soc!r} is not a number") from None
+        raise HevRlError(f"init_soc={init_soc!r} is not a number: give a SOC in the vehicle's "
+                         "window, or cs (charge sustaining)") from None
     if not math.isfinite(value):
         raise HevRlError(f"init_soc={init_soc!r} is not a finite number")
     if veh.no_elec_sys:
