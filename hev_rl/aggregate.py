@@ -10,8 +10,8 @@ files cannot be read, is skipped and listed with the reason; so is a job a sweep
 failed or unfinished.
 
 Rows are grouped by experiment, vehicle, set-up, cycle and strategy; for each metric the table
-gives the number of seeds (distinct seeds; n_runs counts a seed run twice twice, and report.md
-lists such repeats), mean, standard deviation, IQM and 95 % stratified-bootstrap intervals of
+gives the number of distinct seeds (n_runs counts every run; report.md lists a seed run more
+than once), mean, standard deviation, IQM and 95 % stratified-bootstrap intervals of
 the mean and the IQM (hev_rl/stats.py). The set-up keeps apart runs of one experiment and
 vehicle whose configs differ in more than their seed and run folder (another train.episodes,
 say): its label is the settings that differ ("" where they do not), so that runs trained

@@ -230,8 +230,20 @@ BENCH_REFS = "scripts/results/bench_cs_refs.csv"
 
 
 def test_shares(veh, vehicle: str, env_cfg, calibrated, coef) -> None:
-    """The benchmark's cycles (test data), once: A-ECMS and A-ECMS with the shrunk estimate as
-    shares of DP's SOC-corrected fuel, and the bench's own A-ECMS share beside them."""
+    """The benchmark's cycles (test data), once: A-ECMS with the shrunk estimate."""
+
+    def shrunk(cyc) -> np.ndarray:
+        h = history(veh, cyc)
+        return (np.c_[np.ones(len(cyc)), h[:, 0] / 10.0, h[:, 1] / 10.0] @ coef) * h[:, 2]
+
+    bench_shares(veh, vehicle, env_cfg, calibrated, shrunk, "shrunk estimate")
+
+
+def bench_shares(veh, vehicle: str, env_cfg, calibrated, shift_of, label: str) -> None:
+    """Print, per benchmark cycle (test data) and as their mean, A-ECMS and A-ECMS shifted by
+    `shift_of(cycle)` ((T,): the shift of s0 at each sample) as shares of DP's SOC-corrected
+    fuel, with the bench's own A-ECMS share beside them (a check that this A-ECMS is the
+    bench's)."""
     import pandas as pd
 
     from hev_rl.simulate import resolve_cycle
@@ -240,20 +252,18 @@ def test_shares(veh, vehicle: str, env_cfg, calibrated, coef) -> None:
     rows = []
     for name in BENCH_CYCLES:
         cyc = resolve_cycle(name)
-        h = history(veh, cyc)
-        estimate = np.c_[np.ones(len(cyc)), h[:, 0] / 10.0, h[:, 1] / 10.0] @ coef
         m = aecms_runs(veh, cyc, env_cfg, calibrated,
-                       np.stack([np.zeros(len(cyc)), estimate * h[:, 2]]))
+                       np.stack([np.zeros(len(cyc)), shift_of(cyc)]))
         fuel = np.asarray(m["soc_corrected_fuel_kwh"])
         d_soc = np.asarray(m["final_soc"] - m["init_soc"])
         dp = float(refs.loc[(vehicle, name, "dp"), "soc_corrected_fuel_kwh"])
         bench = float(refs.loc[(vehicle, name, "aecms"), "soc_corrected_fuel_kwh"])
         rows.append(100.0 * dp / fuel)
         print(f"{vehicle:7s} test {name:8s} share of DP: A-ECMS {100 * dp / fuel[0]:6.2f} "
-              f"(bench's {100 * dp / bench:6.2f}, {d_soc[0]:+.3f})  shrunk estimate "
+              f"(bench's {100 * dp / bench:6.2f}, {d_soc[0]:+.3f})  {label} "
               f"{100 * dp / fuel[1]:6.2f} ({d_soc[1]:+.3f})", flush=True)
     shares = np.array(rows)
-    print(f"{vehicle:7s} test mean: A-ECMS {shares[:, 0].mean():6.2f}  shrunk estimate "
+    print(f"{vehicle:7s} test mean: A-ECMS {shares[:, 0].mean():6.2f}  {label} "
           f"{shares[:, 1].mean():6.2f}", flush=True)
 
 

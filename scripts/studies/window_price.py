@@ -142,29 +142,13 @@ def main() -> None:
 
 def test(veh, vehicle, env_cfg, calibrated, candidates, setting) -> None:
     """The benchmark's cycles, once: A-ECMS and the window price's setting, shares of DP."""
-    import pandas as pd
+    s0 = float(calibrated["equivalence_factor"])
 
-    from hev_rl.simulate import resolve_cycle
+    def shift(cyc) -> np.ndarray:
+        prices = window_prices(veh, cyc, env_cfg, calibrated, candidates, [setting[0]])
+        return shift_rows(cyc, prices, s0, [setting])[0]
 
-    refs = pd.read_csv(pe.BENCH_REFS).set_index(["vehicle", "cycle", "strategy"])
-    window_s, _ = setting
-    rows = []
-    for name in pe.BENCH_CYCLES:
-        cyc = resolve_cycle(name)
-        prices = window_prices(veh, cyc, env_cfg, calibrated, candidates, [window_s])
-        shifts = shift_rows(cyc, prices, float(calibrated["equivalence_factor"]), [setting])
-        m = pe.aecms_runs(veh, cyc, env_cfg, calibrated, np.vstack([np.zeros(len(cyc)), shifts]))
-        fuel = np.asarray(m["soc_corrected_fuel_kwh"])
-        d_soc = np.asarray(m["final_soc"] - m["init_soc"])
-        dp = float(refs.loc[(vehicle, name, "dp"), "soc_corrected_fuel_kwh"])
-        bench = float(refs.loc[(vehicle, name, "aecms"), "soc_corrected_fuel_kwh"])
-        rows.append(100.0 * dp / fuel)
-        print(f"{vehicle:7s} test {name:8s} share of DP: A-ECMS {100 * dp / fuel[0]:6.2f} "
-              f"(bench's {100 * dp / bench:6.2f}, {d_soc[0]:+.3f})  window price "
-              f"{100 * dp / fuel[1]:6.2f} ({d_soc[1]:+.3f})", flush=True)
-    shares = np.array(rows)
-    print(f"{vehicle:7s} test mean: A-ECMS {shares[:, 0].mean():6.2f}  window price "
-          f"{shares[:, 1].mean():6.2f}", flush=True)
+    pe.bench_shares(veh, vehicle, env_cfg, calibrated, shift, "window price")
 
 
 if __name__ == "__main__":
