@@ -93,14 +93,19 @@ def _setup(cfg: DictConfig) -> str:
 
 def label_setups(rows: list[dict[str, Any]]) -> None:
     """Set each row's `setup`: "" where every run of its experiment and vehicle has one set-up,
-    else the settings in which its run's differs from the others' (k=v, ...)."""
+    else the settings in which its run's differs from the others' (k=v, ...). The run's own cycle
+    settings are left out where every row of the group is on its run's own cycle (a sweep over
+    cycles): the cycle column keeps those apart already. Transfer rows of runs trained on other
+    cycles keep them."""
     by_group: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for row in rows:
         by_group.setdefault((row["experiment"], row["vehicle"]), []).append(row)
     for group in by_group.values():
         setups = {row["_setup"]: json.loads(row["_setup"]) for row in group}
+        own_cycles = all(row["cycle"] == row["_own_cycle"] for row in group)
         keys = sorted({k for flat in setups.values() for k in flat
-                       if len({json.dumps(f.get(k), default=str) for f in setups.values()}) > 1})
+                       if not (own_cycles and k.startswith("cycle."))
+                       and len({json.dumps(f.get(k), default=str) for f in setups.values()}) > 1})
         for row in group:
             flat = setups[row["_setup"]]
             shown = [f"{k}={flat.get(k, '-')}" for k in keys[:SETUP_LABEL_KEYS]]
@@ -135,7 +140,7 @@ def read_run(folder: Path, out: Collected) -> None:
     experiment, vehicle = _label(cfg)
     seed = cfg.get("seed")
     base = {"experiment": experiment, "vehicle": vehicle, "seed": seed, "run_dir": str(folder),
-            "_setup": _setup(cfg)}
+            "_setup": _setup(cfg), "_own_cycle": _cycle_name(cfg)}
     try:
         if "agent" in cfg and "train" in cfg:
             if not (folder / "checkpoints" / "final.pt").is_file():

@@ -121,9 +121,23 @@ def _as_if_created(path: Path, mode: int) -> None:
     """Give a temporary file or folder the permissions an ordinary open() or mkdir() would
     (`mode` less the process's umask): tempfile makes them private (0600, 0700), and a run
     folder or result renamed from one would stay unreadable to the user's group and others."""
+    os.chmod(path, mode & ~_umask())
+
+
+def _umask() -> int:
+    """The process's umask, read where the kernel shows it (Linux 4.7+), so that it is never
+    set to 0 for a moment while another thread (TensorBoard's writer) may create a file;
+    elsewhere, set and restored."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
     umask = os.umask(0)
     os.umask(umask)
-    os.chmod(path, mode & ~umask)
+    return umask
 
 
 def write_json(path: Path, payload: Any) -> None:

@@ -257,3 +257,21 @@ def test_report_keeps_set_ups_apart_and_counts_distinct_seeds(cycle_head, tmp_pa
     assert two["mean"] == pytest.approx(finals[3], rel=1e-12)
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "prius [train.episodes=1]: seed 0 run 2 times" in md and "| 2 (3 runs) |" in md
+
+
+def test_report_names_no_set_up_where_runs_differ_in_their_cycle_only(cycle_head, tmp_path):
+    """Runs on other cycles are kept apart by the cycle column: their set-up label stays empty
+    (a sweep over cycles is not several set-ups), while their rows stay apart."""
+    from hev_rl.simulate import simulate_from_config
+
+    cycles = [cycle_head(tmp_path, "udds", 120, "udds120"), cycle_head(tmp_path, "hwfet", 120,
+                                                                       "hwfet120")]
+    folders = [simulate_from_config(compose("simulate", [f"cycle={c}",
+                                                         f"run_dir={tmp_path / c.stem}"]))[1]
+               for c in cycles]
+    out = runner.invoke(app, ["report", *map(str, folders), f"out_dir={tmp_path / 'rep'}"])
+    assert out.exit_code == 0, out.output
+    table = pd.read_csv(tmp_path / "rep" / "report.csv", keep_default_na=False)
+    energy = table[table.metric == "total_kwh"]
+    assert sorted(energy.cycle) == ["hwfet120", "udds120"]
+    assert set(energy.setup) == {""}
