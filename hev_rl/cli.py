@@ -367,10 +367,34 @@ def cycles() -> None:
         typer.echo(f"  {name:{width}s} {cyc.duration_s:6.0f} s {cyc.distance_km:6.2f} km "
                    f"max {cyc.max_speed_kmh:5.1f} km/h")
     typer.echo(f"FASTSim bundled (cycle=FILE): {', '.join(fastsim_cycle_names())}")
+    _list_real_cycles()
     typer.echo("your own: cycle=path/to/file.csv (columns time_s in s, speed_mps in m/s, and "
                "optionally grade as rise over run, e.g. 0.05 for 5 %)")
     typer.echo("trips: cycle=udds+hwfet+us06 (parts in order), cycle='wltp_c3*4' or "
                "cycle.repeat=4 (driven N times), cycle=trip cycle.parts=[udds,hwfet,us06]")
+
+
+def _list_real_cycles() -> None:
+    """Real driving (hev_rl/sim/real.py): each trace with its split and what reading it
+    repaired."""
+    from hev_rl.sim.cycle import real_cycle
+    from hev_rl.sim.real import SPLITS, gps_repairs, real_cycle_names, split_config
+
+    split = split_config()
+    split_of = {day: name for name in SPLITS for day in split[name]}
+    names = real_cycle_names()
+    width = max(len(name) for name in names)
+    typer.echo("real driving (cycle=NAME; the GPS days split by vehicle in conf/real_split.yaml, "
+               "read by the rules of conf/cycle/real.yaml):")
+    for name in names:
+        cyc = real_cycle(name)
+        line = (f"  {name:{width}s} {cyc.duration_s / 3600:5.2f} h {cyc.distance_km:6.1f} km "
+                f"mean {cyc.distance_km / (cyc.duration_s / 3600):5.1f} km/h")
+        if name in split_of:
+            rep = gps_repairs(name)
+            line += (f"  {split_of[name]:10s} {rep.key_offs:3d} key-offs, {rep.moving_gaps} "
+                     f"dropouts, {rep.spikes} spikes, {rep.limited} limited")
+        typer.echo(line)
 
 
 def main() -> None:

@@ -35,8 +35,9 @@ def vehicle_names() -> list[str]:
 
 
 def cycle_names() -> list[str]:
-    """Cycle configs a user names directly (`custom` and `fastsim` are selected implicitly)."""
-    return [n for n in group_options("cycle") if n not in ("custom", "fastsim")]
+    """Cycle configs a user names directly (`custom`, `fastsim` and `real` are selected
+    implicitly: by a CSV path, a FASTSim file name, a real trace's name)."""
+    return [n for n in group_options("cycle") if n not in ("custom", "fastsim", "real")]
 
 
 def load_group_config(group: str, name: str) -> DictConfig:

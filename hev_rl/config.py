@@ -56,6 +56,7 @@ def _quoted(value: str) -> str:
 def rewrite_overrides(overrides: Sequence[str]) -> list[str]:
     """Translate the conveniences above into plain Hydra overrides."""
     from hev_rl.sim.cycle import fastsim_cycle_names
+    from hev_rl.sim.real import is_real_name
     from hev_rl.sim.vehicle_file import is_vehicle_file
 
     result: list[str] = []
@@ -92,11 +93,16 @@ def rewrite_overrides(overrides: Sequence[str]) -> list[str]:
             if value in fastsim_cycle_names():
                 result += ["cycle=fastsim", f"cycle.file={value}", f"cycle.name={value}"]
                 continue
+            if is_real_name(value):
+                # checked when the cycle is built (an unknown day gets the nearest names)
+                result += ["cycle=real", f"cycle.trace={_quoted(value)}", f"cycle.name={_quoted(value)}"]
+                continue
             allowed = cycle_names() + fastsim_cycle_names()
             raise HevRlError(
                 f"unknown cycle {value!r}{closest(value, allowed)}; allowed: "
                 f"{', '.join(cycle_names())}, a FASTSim cycle ({', '.join(fastsim_cycle_names())})"
-                ", or a CSV path"
+                ", a real trace (cmap/<vehicle>/<day>, longhaul/<k>, tsdc/42648: hev-rl cycles) "
+                "or a CSV path"
             )
         if bare == "reward" and (value.endswith((".yaml", ".yml")) or Path(value).is_file()):
             # a reward config file, e.g. the best_reward.yaml that `hev-rl tune` writes

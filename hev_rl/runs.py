@@ -43,7 +43,9 @@ def default_run_dir(kind: str, *parts: str) -> Path:
     """outputs/<kind>/<part>__<part>__<time>, with a suffix if that name is taken now (a name
     free now may still be taken before the run claims it: `claim_dir` and `StagedDir` move on
     to the next free name then)."""
-    name = "__".join([*parts, timestamp()])
+    # a part may hold a path separator (a real trace: cmap/4107032_1/2007-05-23): one folder
+    name = "__".join([*(str(p).replace("/", "-").replace("\\", "-") for p in parts),
+                      timestamp()])
     return next_free(OUTPUT_ROOT / kind / name)
 
 

@@ -26,8 +26,8 @@ others, at most the rule's, its maximum speed miss within the rule's + 0.1 m/s a
 |end SOC - start SOC| <= 0.02. Against A-ECMS: per cycle, the median over the runs of RL's scored
 fuel and starts per km against A-ECMS's; the mean share of DP over the cells, RL's and A-ECMS's,
 with a 95 % paired bootstrap interval of the difference; each one's worst cell. And DP's own
-check: no strategy's scored fuel below DP's by more than its stated grid error
-(hev_rl/optimal/dp.py STATED_ERROR), and every reference's |end SOC - start|. Prints one line per
+check: no strategy's scored fuel below DP's by more than its stated grid error on the problem
+(hev_rl/optimal/dp.py stated_error), and every reference's |end SOC - start|. Prints one line per
 cell, medians over seeds, training wall and CPU time; writes bench_cs.csv (cells),
 bench_cs_refs.csv (rule, DP, ECMS, A-ECMS) and bench_cs_train.csv (trainings) under --out; its
 last line is the CSV's path. A second call with the same --out scores the runs the first one
@@ -181,11 +181,13 @@ def against_aecms(result: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def dp_check(result: pd.DataFrame, refs: pd.DataFrame) -> str:
-    """No strategy's scored fuel below DP's by more than DP's stated grid error; and how far
-    each reference ends from its start."""
-    from hev_rl.optimal.dp import STATED_ERROR
+def dp_check(result: pd.DataFrame, refs: pd.DataFrame, problem: dict) -> str:
+    """No strategy's scored fuel below DP's by more than DP's stated grid error on the problem
+    (`stated_error`; where none is stated, every cell below DP is listed); and how far each
+    reference ends from its start."""
+    from hev_rl.optimal.dp import stated_error
 
+    error = stated_error(problem["load_shifting"], problem["start_cost_kj"])
     fuel = FUEL
     rows = [(f"rl s{r.seed}", r.vehicle, r.cycle, r[fuel], r[f"dp_{fuel}"])
             for _, r in result.iterrows()]
@@ -193,11 +195,15 @@ def dp_check(result: pd.DataFrame, refs: pd.DataFrame) -> str:
     rows += [(r.strategy, r.vehicle, r.cycle, r[fuel], dp[(r.vehicle, r.cycle)])
              for _, r in refs[refs.strategy != "dp"].iterrows()]
     below = [(name, v, c, 100 * (f / d - 1)) for name, v, c, f, d in rows
-             if f < d * (1 - STATED_ERROR)]
+             if f < d * (1 - (error or 0.0))]
     best = min(100 * (f / d - 1) for *_, f, d in rows)
-    text = (f"DP's check: no strategy below DP by more than its stated grid error "
-            f"({100 * STATED_ERROR:.2f} %): {'holds' if not below else 'FAILS'}; the closest "
-            f"any strategy comes, {best:+.3f} % of DP's fuel")
+    if error is None:
+        text = ("DP's check: no grid error is stated for this problem (scripts/dp_accuracy.py "
+                f"measures it); strategies below DP: {len(below)}")
+    else:
+        text = (f"DP's check: no strategy below DP by more than its stated grid error on this "
+                f"problem ({100 * error:.2f} %): {'holds' if not below else 'FAILS'}")
+    text += f"; the closest any strategy comes, {best:+.3f} % of DP's fuel"
     text += "".join(f"\n  {n} {v} {c}: {d:+.3f} %" for n, v, c, d in below)
     d_soc = (refs.final_soc - refs.init_soc).abs()
     worst = refs.assign(d_soc=d_soc).groupby("strategy").d_soc.max()
@@ -276,7 +282,7 @@ def main() -> None:
                   f"dSOC {row.final_soc - row.init_soc:+.3f})")
         print(f"\ncells passed: {int(result.passed.sum())} / {len(result)}")
         print("\n" + against_aecms(result))
-        print("\n" + dp_check(result, refs))
+        print("\n" + dp_check(result, refs, problems[vehicles[0]]))
         print("\ntraining (one process per run, one torch thread):")
         print(trains[["vehicle", "seed", "wall_s", "cpu_s", "env_steps_per_s", "updates_per_s"]]
               .round(1).to_string(index=False))

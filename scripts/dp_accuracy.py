@@ -10,7 +10,7 @@ at the default grid (conf/optimal.yaml) and at the finer one: the scored fuel of
 SOC-corrected fuel plus the starts at their price: what every table scores, and what the DP
 minimises), their relative difference, the DP's estimate gap (its
 relaxed backward pass's cost against the simulated run's) and the end SOC. The largest
-difference over the cells is the DP's stated grid error (`STATED_ERROR` in
+difference over the cells is the DP's stated grid error (`stated_error` in
 hev_rl/optimal/dp.py): a strategy whose SOC-corrected fuel lies below the default DP's by more
 than that has found something the DP's grid misses. Output: scripts/results/dp_accuracy.txt.
 """
@@ -61,7 +61,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
 
-    from hev_rl.optimal.dp import STATED_ERROR
+    from hev_rl.optimal.dp import stated_error
     from hev_rl.report import format_table
     from hev_rl.resolve import optimal_settings as default_settings
 
@@ -78,9 +78,11 @@ def main() -> None:
     print(format_table(rows, list(rows[0]), digits=4))
     worst = max(abs(r["fine_vs_default_pct"]) for r in rows)
     below = min(r["fine_vs_default_pct"] for r in rows)
+    error = stated_error(problem["load_shifting"], problem["start_cost_kj"])
+    verdict = ("none stated for this problem" if error is None else
+               f"{100 * error:.2f} % -> {'holds' if worst <= 100 * error else 'DOES NOT HOLD'}")
     print(f"largest |fine - default|: {worst:.3f} % (the finer grid at most {-below:.3f} % "
-          f"lower); stated error (hev_rl/optimal/dp.py STATED_ERROR): {100 * STATED_ERROR:.2f} %"
-          f" -> {'holds' if worst <= 100 * STATED_ERROR else 'DOES NOT HOLD'}")
+          f"lower); stated error (hev_rl/optimal/dp.py stated_error): {verdict}")
 
 
 if __name__ == "__main__":

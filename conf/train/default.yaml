@@ -38,6 +38,12 @@ cycle_augment:
   trip_parts: []
   trip_parts_min: 1
   trip_parts_max: 1
+  # Real days: each episode drives one GPS day of this split of conf/real_split.yaml (train;
+  # docs/real.md), drawn uniformly; null is off. Not with trip_parts.
+  days: null
+  # [min_s, max_s]: each episode a window from a standstill to a standstill of about
+  # U(min_s, max_s) (a whole day of 7 h is one 25,000-step episode); null is off.
+  stop_crop_s: null
 # TensorBoard event files in <run folder>/tensorboard (hev_rl/tensorboard.py; needs the
 # tensorboard extra): per-episode metrics, and every tensorboard_every updates the losses,
 # TD-error size, Q mean, MC-dropout spread, PER's beta and the actions taken.

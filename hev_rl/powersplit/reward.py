@@ -62,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from hev_rl.errors import HevRlError
+from hev_rl.errors import HevRlError, finite_nonnegative
 from hev_rl.sim import physics as P
 from hev_rl.sim.drive import cs_start_soc
 from hev_rl.sim.vehicle import Vehicle
@@ -121,13 +121,7 @@ def reward_type(reward_cfg: Mapping[str, Any]) -> str:
 
 def coefficient(key: str, value: Any) -> float:
     """A reward coefficient as a finite number >= 0, or a one-line error naming reward.<key>."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise HevRlError(f"reward.{key}={value!r} is not a number") from None
-    if not np.isfinite(number) or number < 0:
-        raise HevRlError(f"reward.{key}={value}: must be a finite number >= 0")
-    return number
+    return finite_nonnegative(f"reward.{key}", value)
 
 
 def switch_charges_kj(coeffs: Mapping[str, Any]) -> tuple[float, float]:

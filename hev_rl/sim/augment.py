@@ -70,11 +70,20 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
         raise HevRlError(f"train.cycle_augment.noise_smoothing_s={smoothing}: must be a whole "
                          "number of seconds >= 1")
     trip_parts, trip_min, trip_max = _trip_sampling(cfg)
+    days = _split_days(cfg)
+    if days and trip_parts:
+        raise HevRlError("train.cycle_augment.days and trip_parts both choose each episode's "
+                         "cycle: give one of them")
+    stop_crop = _stop_crop(cfg)
     if not cfg.get("enabled"):
         return None
 
     def sample(rng: np.random.Generator) -> Cycle:
         cyc = base
+        if days:
+            cyc = days[int(rng.integers(0, len(days)))]
+        if stop_crop:
+            cyc = crop_between_stops(cyc, *stop_crop, rng)
         if trip_parts:
             # no draw when trips are off: runs made before random trips replay exactly
             n_parts = int(rng.integers(trip_min, trip_max + 1))
@@ -104,6 +113,57 @@ def make_cycle_sampler(base: Cycle, cfg: Mapping[str, Any]
         return cyc
 
     return sample
+
+
+def crop_between_stops(cyc: Cycle, min_s: float, max_s: float, rng: np.random.Generator
+                       ) -> Cycle:
+    """A window of `cyc` from a standstill to a standstill, about U(min_s, max_s) long: it
+    starts at a sample at rest drawn among those at least min_s before the end, and ends at
+    the last sample at rest within the drawn length (or, where none is, at the first one after
+    min_s; or at the end). A cycle of at most min_s, or with fewer than two samples at rest,
+    is returned whole. An episode that ends at speed would read the kinetic energy it still
+    holds as charge it is short of (hev_rl/controllers/aecms.py, `_to_last_stop`)."""
+    stops = np.flatnonzero(cyc.speed_mps == 0.0)
+    if cyc.duration_s <= min_s or stops.size < 2:
+        return cyc
+    length_s = float(rng.uniform(min_s, max_s))
+    starts = stops[cyc.time_s[stops] <= cyc.time_s[-1] - min_s]
+    start = int(starts[rng.integers(0, starts.size)]) if starts.size else int(stops[0])
+    t0 = cyc.time_s[start]
+    later = stops[cyc.time_s[stops] >= t0 + min_s]
+    within = later[cyc.time_s[later] <= t0 + length_s]
+    end = int(within[-1]) if within.size else int(later[0]) if later.size else len(cyc) - 1
+    return crop_cycle(cyc, start, end + 1)
+
+
+def _split_days(cfg: Mapping[str, Any]) -> list[Cycle]:
+    """The GPS days of `train.cycle_augment.days` (a split of conf/real_split.yaml), or []."""
+    split = cfg.get("days")
+    if split is None:
+        return []
+    from hev_rl.sim.real import split_days
+
+    try:
+        names = split_days(str(split))
+    except HevRlError as exc:
+        raise HevRlError(f"train.cycle_augment.days: {exc}") from None
+    return [load_cycle(name) for name in names]
+
+
+def _stop_crop(cfg: Mapping[str, Any]) -> tuple[float, float] | None:
+    """`train.cycle_augment.stop_crop_s` as (min_s, max_s), or None when off."""
+    window = cfg.get("stop_crop_s")
+    if window is None:
+        return None
+    try:
+        low, high = (float(x) for x in window)
+    except (TypeError, ValueError):
+        raise HevRlError(f"train.cycle_augment.stop_crop_s={window!r}: must be [min_s, max_s] "
+                         "or null") from None
+    if not 0 < low <= high < float("inf"):
+        raise HevRlError(f"train.cycle_augment.stop_crop_s={window!r}: must be [min_s, max_s] "
+                         "with 0 < min_s <= max_s")
+    return low, high
 
 
 def _trip_sampling(cfg: Mapping[str, Any]) -> tuple[list[Cycle], int, int]:

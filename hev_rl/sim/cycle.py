@@ -1,4 +1,5 @@
-"""Drive cycles: FASTSim's bundled cycles, the NEDC built from its regulation, and user CSV files.
+"""Drive cycles: FASTSim's bundled cycles, the NEDC built from its regulation, user CSV files, and
+real driving (hev_rl/sim/real.py: FASTSim's GPS days, long-haul legs and TSDC trip).
 
 A cycle is a speed trace sampled at increasing times, with an optional road grade (rise/run)
 per sample. FASTSim's step `i` covers the interval (time_s[i-1], time_s[i]] and targets
@@ -18,6 +19,7 @@ import pandas as pd
 
 from hev_rl.conf_files import cycle_names, load_cycle_config
 from hev_rl.errors import HevRlError, closest
+from hev_rl.sim.real import GpsRules, is_real_name, real_trace
 from hev_rl.sim.vehicle import fastsim_resources
 
 KMH_PER_MPS = 3.6
@@ -393,7 +395,7 @@ def trip_part_names() -> list[str]:
 
 def _allowed_parts_text() -> str:
     return (f"{', '.join(trip_part_names())}, a FASTSim cycle "
-            f"({', '.join(fastsim_cycle_names())}) or a CSV path")
+            f"({', '.join(fastsim_cycle_names())}), a real trace (hev-rl cycles) or a CSV path")
 
 
 def trip_from_parts(parts: Any, name: str | None = None, key: str = "cycle.parts") -> Cycle:
@@ -409,7 +411,7 @@ def trip_from_parts(parts: Any, name: str | None = None, key: str = "cycle.parts
     for part in names:
         base = part.split(TRIP_REPEAT, 1)[0].strip()
         known = (base in trip_part_names() or base in fastsim_cycle_names()
-                 or base.endswith(".csv") or Path(base).is_file())
+                 or base.endswith(".csv") or Path(base).is_file() or is_real_name(base))
         if not known:
             allowed = trip_part_names() + fastsim_cycle_names()
             raise HevRlError(f"{key}: unknown cycle {base!r}{closest(base, allowed)}; allowed "
@@ -441,8 +443,9 @@ def _load_trip_spec(text: str) -> Cycle:
 
 
 def load_cycle(name: str | Path) -> Cycle:
-    """A cycle by config name (wltp_c3, udds, hwfet, us06, nedc, trip), FASTSim file name, CSV
-    path, or trip spec (`udds+hwfet+us06`, `wltp_c3*4`)."""
+    """A cycle by config name (wltp_c3, udds, hwfet, us06, nedc, trip), FASTSim file name, real
+    trace (`cmap/4107032_1/2007-05-23`, `longhaul/1`, `tsdc/42648`), CSV path, or trip spec
+    (`udds+hwfet+us06`, `wltp_c3*4`)."""
     text = str(name)
     if _is_trip_spec(text):
         return _load_trip_spec(text)
@@ -452,12 +455,22 @@ def load_cycle(name: str | Path) -> Cycle:
         return read_csv_cycle(text)
     if text in fastsim_cycle_names():
         return fastsim_cycle(text)
+    if is_real_name(text):
+        return real_cycle(text)
     allowed = cycle_names() + fastsim_cycle_names()
     raise HevRlError(
         f"unknown cycle {text!r}{closest(text, allowed)}; allowed: {', '.join(cycle_names())}, "
-        f"a FASTSim cycle ({', '.join(fastsim_cycle_names())}), a CSV path or a trip "
+        f"a FASTSim cycle ({', '.join(fastsim_cycle_names())}), a real trace "
+        "(cmap/<vehicle>/<day>, longhaul/<k>, tsdc/42648: hev-rl cycles), a CSV path or a trip "
         "(udds+hwfet+us06, wltp_c3*4)"
     )
+
+
+def real_cycle(name: str, rules: GpsRules | None = None, label: str | None = None) -> Cycle:
+    """A real trace (hev_rl/sim/real.py: a GPS day, a long-haul leg, the TSDC trip) by name, read
+    by `rules` (default: conf/cycle/real.yaml's), as a cycle named `label` (default: its name)."""
+    trace = real_trace(name, rules)
+    return Cycle(label or name, trace.time_s, trace.speed_mps, trace.grade)
 
 
 def cycle_from_config(cfg) -> Cycle:
@@ -511,9 +524,15 @@ def _base_cycle_from_config(cfg) -> Cycle:
         if not path:
             raise HevRlError("cycle=custom needs cycle.path=FILE (a CSV with time_s,speed_mps)")
         return read_csv_cycle(path, name=Path(str(path)).stem if name == "custom" else name)
+    if source == "real":
+        trace = cfg.get("trace")
+        if not trace:
+            raise HevRlError("cycle=real needs cycle.trace=NAME, e.g. cmap/4107032_1/2007-05-23 "
+                             "(or give it directly: cycle=NAME; the names: hev-rl cycles)")
+        return real_cycle(str(trace), GpsRules.from_config(cfg), str(cfg.get("name") or trace))
     if source == "trip":
         parts = cfg.get("parts")
         return trip_from_parts(list(parts) if hasattr(parts, "__iter__") and not isinstance(
             parts, str) else parts, name=None if name == "trip" else name)
-    raise HevRlError(f"cycle.source={source!r} is not one of fastsim, nedc, csv, trip")
+    raise HevRlError(f"cycle.source={source!r} is not one of fastsim, nedc, csv, real, trip")
 
