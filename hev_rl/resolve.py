@@ -201,8 +201,11 @@ def resolve_reward(veh: Vehicle, cyc: Cycle, reward_cfg: Mapping[str, Any] | Non
             raise HevRlError("reward.equivalence_factor=aecms is A-ECMS's charge-sustaining "
                              "calibration: it needs reward.soc_ref=cs")
         # A-ECMS calibrated on the problem this reward poses: its start's price and whether the
-        # engine may charge the battery (the rest of experiment=cs as it is)
-        calib = aecms_calibration(veh, trip=False, overrides=(
+        # engine may charge the battery (the rest of experiment=cs as it is), on the fit cycle
+        # the reward names (real days: experiment=cs_real), else conf/optimal.yaml's
+        fit_cycle = cfg.get("aecms_fit_cycle")
+        settings = {**aecms_settings(), "fit_cycle": str(fit_cycle)} if fit_cycle else None
+        calib = aecms_calibration(veh, trip=False, settings=settings, overrides=(
             f"reward.start_cost_kj={float(cfg.get('start_cost_kj', 0.0))}",
             f"env.load_shifting={bool(env.load_shifting)}"))
         cfg.update(equivalence_factor=calib.equivalence_factor, equivalence_factor_scale=1.0,

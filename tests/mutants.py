@@ -339,6 +339,23 @@ MUTANTS = [
            'diff = strata(shares[variant] - shares["lead"].sample(frac=1, random_state=1)'
            '.to_numpy())',
            ("tests/test_ablate.py",), "the variant's runs set against other runs of the lead"),
+    Mutant("gps_dropout_filled_with_zeros", "hev_rl/sim/real.py",
+           "out_v.append(v0 + (v1 - v0) * inner / gap_s)", "out_v.append(0.0 * inner)",
+           ("tests/test_real.py",), "a GPS dropout while moving filled as a stop"),
+    Mutant("gps_key_off_kept_whole", "hev_rl/sim/real.py",
+           "                shift_s += removed\n", "",
+           ("tests/test_real.py",), "a key-off's hours parked left in the trace"),
+    Mutant("gps_dips_kept", "hev_rl/sim/real.py", "        if peak or dip:", "        if peak:",
+           ("tests/test_real.py",), "a spike downwards left in the trace"),
+    Mutant("split_mixes_a_vehicle", "hev_rl/sim/real.py",
+           "        split[target].extend(by_vehicle[vehicle])",
+           "        split[target].extend(by_vehicle[vehicle][:1])\n"
+           "        split[\"train\"].extend(by_vehicle[vehicle][1:])",
+           ("tests/test_real.py",), "a vehicle's days spread over two splits"),
+    Mutant("episodes_from_every_split", "hev_rl/sim/augment.py",
+           "        names = split_days(str(split))",
+           "        names = sum((split_days(s) for s in (\"train\", \"test\")), [])",
+           ("tests/test_real.py",), "training episodes drawn from test days too"),
 ]
 
 

@@ -270,3 +270,46 @@ def test_simulate_on_a_gps_day_writes_one_run_folder(tmp_path, monkeypatch):
     runs = list((tmp_path / "outputs" / "simulate").iterdir())
     assert len(runs) == 1 and runs[0].name.startswith("prius__cmap-4107032_1-2007-05-27__")
     assert (runs[0] / "run.json").is_file()
+
+
+def test_the_real_preset_trains_on_windows_of_training_days_and_evaluates_on_a_validation_day():
+    from omegaconf import OmegaConf
+
+    from hev_rl.config import compose
+    from hev_rl.sim.augment import make_cycle_sampler
+    from hev_rl.sim.cycle import cycle_from_config
+
+    cfg = compose("train", ["experiment=cs_real"])
+    base = cycle_from_config(cfg.cycle)
+    assert base.name in real.split_days("validation")
+    sampler = make_cycle_sampler(base, OmegaConf.to_container(cfg.train.cycle_augment))
+    rng = np.random.default_rng(0)
+    train_days = real.split_days("train")
+    for _ in range(20):
+        cyc = sampler(rng)
+        assert cyc.name.split("[")[0] in train_days
+        assert cyc.speed_mps[0] == 0.0 and cyc.speed_mps[-1] == 0.0
+    # A-ECMS is calibrated on training days only
+    parts = str(cfg.reward.aecms_fit_cycle).split("+")
+    assert parts and set(parts) <= set(train_days)
+
+
+def test_the_rewards_aecms_fit_cycle_is_the_cycle_a_ecms_is_calibrated_on(monkeypatch):
+    import hev_rl.resolve as resolve
+
+    seen = {}
+
+    def calibrated(veh, trip, settings=None, overrides=()):
+        seen["fit_cycle"] = (settings or resolve.aecms_settings())["fit_cycle"]
+        raise RuntimeError("calibrated")
+
+    monkeypatch.setattr(resolve, "aecms_calibration", calibrated)
+    veh = resolve.resolve_vehicle("prius")
+    env = resolve.env_settings({"init_soc": "cs"})
+    for fit, expected in ((None, resolve.aecms_settings()["fit_cycle"]),
+                          ("cmap/4109114_1/2007-05-19", "cmap/4109114_1/2007-05-19")):
+        with pytest.raises(RuntimeError, match="calibrated"):
+            resolve.resolve_reward(veh, real_cycle("tsdc/42648"),
+                                   {"type": "equivalent_fuel", "equivalence_factor": "aecms",
+                                    "aecms_fit_cycle": fit}, env, 0.3)
+        assert seen["fit_cycle"] == expected

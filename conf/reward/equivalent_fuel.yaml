@@ -74,3 +74,6 @@ start_cost_kj: 0.0
 # a start its price and a stop nothing.
 start_weight: 1.0
 stop_weight: 0.0
+# With equivalence_factor=aecms: the cycle A-ECMS is calibrated on (a name as cycle= takes it,
+# e.g. a trip of real days); null is conf/optimal.yaml's aecms.fit_cycle (WLTP-C3).
+aecms_fit_cycle: null

@@ -1,0 +1,28 @@
+# @package _global_
+# Charge sustaining on real driving (issue 38, docs/real.md): experiment=cs_engine's problem
+# (load-point shifting, 30 kJ a start) and agent (A-ECMS's split, the agent times the engine),
+# trained on FASTSim's GPS days of the training split (conf/real_split.yaml) instead of WLTP-C3,
+# with A-ECMS calibrated on training days too. `hev-rl train experiment=cs_real vehicle=V seed=S`.
+defaults:
+  - cs_engine
+  - override /cycle: real
+
+experiment_name: cs_real
+
+# Evaluated after training on a validation day (0.84 h, 39 km); the test days are the bench's.
+cycle:
+  trace: cmap/4107032_1/2007-05-21
+
+reward:
+  # A-ECMS's calibration (and so the policy's split) on two training days of two vehicles, drawn
+  # with seed 0 among the training days of at most 1 h until they held WLTP-C3's 1800 s (3035 s,
+  # 39 km): its cost, ~1.7 x a calibration on WLTP-C3, grows with the fit cycle's length.
+  aecms_fit_cycle: cmap/4109114_1/2007-05-19+cmap/4108468_1/2007-06-26
+
+train:
+  cycle_augment:
+    enabled: true
+    # each episode one training day, cut to a window from a stop to a stop of 20-40 min (a whole
+    # day is up to 7 h, 25,000 steps)
+    days: train
+    stop_crop_s: [1200, 2400]
