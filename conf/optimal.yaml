@@ -103,6 +103,10 @@ aecms:
     seed: 0
     crop_min_fraction: 0.3
   soc_tolerance: 0.02       # as the benchmarks' |end SOC - start| check
+  # Where no setting ends within soc_tolerance on every calibration cycle (a small battery whose
+  # SOC at a stop swings with the regeneration before it), the tolerance is this x the least
+  # worst miss any setting reaches, and the least fuel within it is kept.
+  soc_tolerance_widening: 1.25
   # Where starts cost (the preset's reward.start_cost_kj), a production controller's hysteresis:
   # the Hamiltonian charges a candidate that starts the engine start_weight x the start's price,
   # one that stops it while the road asks for power stop_weight x it. k and the kinetic share are
@@ -119,6 +123,10 @@ aecms:
   s0_low: 1.5
   s0_high: 6.0
   s0_coarse_points: 16
+  # Where a rule's SOC does not cross its goal within [s0_low, s0_high] (above it already at
+  # s0_low, or below it still at s0_high), the coarse grid is extended once on that side to this
+  # bound, for the settings that need it: the Yaris Hybrid on real training days needed s0 < 1.5
+  s0_extended: [0.5, 12.0]
   s0_fine_points: 12
   trip:
     fit_trip: wltp_c3*4     # experiment=trip's training and evaluation trip

@@ -356,6 +356,18 @@ MUTANTS = [
            "        names = split_days(str(split))",
            "        names = sum((split_days(s) for s in (\"train\", \"test\")), [])",
            ("tests/test_real.py",), "training episodes drawn from test days too"),
+    Mutant("s0_bracket_never_extended", "hev_rl/controllers/aecms.py",
+           "    if any(e.size for e in extra):", "    if False:",
+           ("tests/test_aecms.py",), "the s0 fit stopped at its bracket's edge"),
+    Mutant("s0_extended_on_the_wrong_side", "hev_rl/controllers/aecms.py",
+           "        low_short = any(v[0] >= goal", "        low_short = any(v[-1] < goal",
+           ("tests/test_aecms.py",), "the bracket extended below where the root lies above"),
+    Mutant("tolerance_never_widened", "hev_rl/controllers/aecms.py",
+           '        tol = float(settings["soc_tolerance_widening"]) * float(worst_d_soc.min())',
+           "        pass", ("tests/test_aecms.py",), "the least miss kept whatever its fuel"),
+    Mutant("tolerance_always_widened", "hev_rl/controllers/aecms.py",
+           "    if worst_d_soc.min() > tol:", "    if True:",
+           ("tests/test_aecms.py",), "the tolerance widened though a setting holds it"),
 ]
 
 

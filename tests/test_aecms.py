@@ -317,3 +317,59 @@ def test_the_calibration_shows_its_progress_over_every_step(quick_aecms, short_c
     shown = capsys.readouterr().err
     assert "calibrating A-ECMS for 2017 Prius Prime (once; kept in" in shown
     assert f" 0/{steps} " in shown
+
+
+@pytest.mark.parametrize("bracket, side", [((4.0, 6.0), "below"), ((0.5, 1.2), "above")])
+def test_the_fit_extends_its_s0_bracket_where_the_soc_does_not_cross_its_goal(
+        quick_aecms, short_cycle, bracket, side):
+    """s0 is fitted inside [s0_low, s0_high] where the fit rule's SOC crosses its goal there;
+    where it does not (the Yaris Hybrid on real days needed s0 < 1.5), the grid is extended to
+    s0_extended on that side. A bracket that misses the Prius's s0 on UDDS's first 200 s (about
+    2.4-2.6) on one side: extended, the s0 kept lies beyond it and its end SOC is closer to the
+    start than the best the bracket alone reaches, which sits at its edge."""
+    fit = resolve_cycle(str(short_cycle))
+    veh = resolve_vehicle("prius")
+    base = {**quick_aecms, "variants": {**quick_aecms["variants"], "count": 1},
+            "s0_low": bracket[0], "s0_high": bracket[1]}
+    extended = calibrate_cs(veh, aecms_preset(False, {**base, "s0_extended": [0.5, 12.0]}), fit)
+    alone = calibrate_cs(veh, aecms_preset(False, {**base, "s0_extended": list(bracket)}), fit)
+    if side == "below":
+        assert alone.equivalence_factor >= bracket[0] > extended.equivalence_factor >= 0.5
+    else:
+        assert alone.equivalence_factor <= bracket[1] < extended.equivalence_factor <= 12.0
+    assert abs(extended.fit_d_soc) < abs(alone.fit_d_soc)
+    assert abs(extended.fit_d_soc) <= quick_aecms["soc_tolerance"]
+
+
+def test_where_no_setting_holds_the_soc_tolerance_it_is_widened_and_fuel_decides():
+    """Of the settings ending within the tolerance on every calibration cycle, the least
+    relative fuel; where none does, the tolerance is soc_tolerance_widening x the least worst
+    miss, and fuel decides within it (not the least miss alone, whatever its fuel)."""
+    from hev_rl.controllers.aecms import _least_within_tolerance
+
+    settings = {"soc_tolerance": 0.02, "soc_tolerance_widening": 1.25}
+    fuel = np.array([[1.00, 1.10, 1.02, 0.98],    # cycles x settings, kWh
+                     [2.00, 2.30, 2.10, 1.90]])
+    held = np.array([[0.010, 0.001, -0.015, 0.030],
+                     [-0.012, 0.002, 0.019, 0.001]])
+    i, relative, worst = _least_within_tolerance(fuel, held, settings)
+    assert i == 0  # setting 3 is cheaper but misses by 0.03
+    assert relative[1] == pytest.approx((1.10 / 0.98 + 2.30 / 1.90) / 2)
+    assert worst.tolist() == pytest.approx([0.012, 0.002, 0.019, 0.030])
+    # nothing within 0.02: the least worst miss is 0.024 (setting 1), so fuel decides within
+    # 0.03: setting 0 (0.025) first; without it, setting 2 (0.028) before setting 1; setting 3
+    # (0.031) is out
+    missed = np.array([[0.025, 0.024, -0.028, 0.031],
+                       [-0.021, 0.010, 0.005, 0.001]])
+    i, _, worst = _least_within_tolerance(fuel, missed, settings)
+    assert i == 0 and worst[0] == pytest.approx(0.025)
+    i, _, _ = _least_within_tolerance(fuel[:, 1:], missed[:, 1:], settings)
+    assert i == 1  # setting 2 of the original columns
+    i, _, _ = _least_within_tolerance(fuel, missed, {**settings, "soc_tolerance_widening": 1.0})
+    assert i == 1  # no widening: only the least miss itself is within
+    # one setting within 0.02 (0.018): no widening, though 1.25 x 0.018 would take in the
+    # cheaper setting 3 (0.021)
+    near = np.array([[0.018, 0.030, 0.040, 0.021],
+                     [0.001, 0.001, 0.001, 0.001]])
+    i, _, _ = _least_within_tolerance(fuel, near, settings)
+    assert i == 0

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -143,6 +143,49 @@ def _crossing(values: np.ndarray, goal: float, grid: np.ndarray) -> tuple[float,
     return float(grid[k - 1]), float(grid[k])
 
 
+def _s0_spans(run: Callable[[list[np.ndarray]], np.ndarray],
+              goals: Sequence[Sequence[tuple[Any, float]]], settings: Mapping[str, Any],
+              steps: int, bar: Any) -> list[list[tuple[float, float]]]:
+    """Per config (one per entry of `goals`) and per (measure, goal) of it: the two neighbouring
+    s0 between which the measure crosses its goal. `run(grids)` runs the configs, config c at
+    each s0 of grids[c], on the fit cycle (`steps` steps). A coarse grid over [s0_low, s0_high]
+    first; where a measure is above its goal already at s0_low (or still below it at s0_high),
+    that config runs once more on an extension of the grid to `s0_extended`'s bound on that
+    side. Without it the fit stopped at the bracket's edge: the 2022 Yaris Hybrid calibrated on
+    two real training days (regeneration in town, a 0.76 kWh battery) kept s0 1.527 and ended
+    0.021-0.027 high, outside the tolerance, because even s0_low = 1.5 held the charge up."""
+    low, high, n = (float(settings["s0_low"]), float(settings["s0_high"]),
+                    int(settings["s0_coarse_points"]))
+    floor, ceiling = (float(x) for x in settings["s0_extended"])
+    coarse = np.linspace(low, high, n)
+    traces = run([coarse] * len(goals))
+    parts = np.split(traces, len(goals))
+    below = np.linspace(min(floor, low), low, n)[:-1]
+    above = np.linspace(high, max(ceiling, high), n)[1:]
+    extra = []
+    for part, pairs in zip(parts, goals, strict=True):
+        values = [measure(part) for measure, _ in pairs]
+        low_short = any(v[0] >= goal for v, (_, goal) in zip(values, pairs, strict=True))
+        high_short = any(v[-1] < goal for v, (_, goal) in zip(values, pairs, strict=True))
+        extra.append(np.concatenate([below if low_short and floor < low else [],
+                                     above if high_short and ceiling > high else []]))
+    grids = [coarse] * len(goals)
+    if any(e.size for e in extra):
+        if bar is not None:
+            bar.total += steps
+            bar.refresh()
+        more = run(extra)
+        sizes = np.cumsum([e.size for e in extra])[:-1]
+        grids = [np.concatenate([coarse, e]) for e in extra]
+        parts = [np.concatenate([p, m]) for p, m in zip(parts, np.split(more, sizes), strict=True)]
+    spans = []
+    for grid, part, pairs in zip(grids, parts, goals, strict=True):
+        order = np.argsort(grid, kind="stable")
+        spans.append([_crossing(measure(part)[order], goal, grid[order])
+                      for measure, goal in pairs])
+    return spans
+
+
 def calibration_cycles(base: Cycle, settings: Mapping[str, Any]) -> list[Cycle]:
     """The charge-sustaining calibration's cycles: the fit cycle (`base`, `aecms.fit_cycle`) and
     `aecms.variants.count` variants of it from the cycle generator (hev_rl/sim/augment.py;
@@ -188,10 +231,11 @@ def _fit_goals(veh: Vehicle, cyc: Cycle, init_soc: float, target: float, kinetic
 def calibrate_cs(veh: Vehicle, preset: Preset, fit_cycle: Cycle) -> Calibration:
     """A-ECMS's charge-sustaining settings for `veh`, chosen on training data only (module
     docstring): for every (k, kinetic share) of the grids, s0 fitted on the fit cycle by each
-    rule (a coarse grid of s0 run at once, then a fine one between the grid points where the
-    rule's SOC crosses its goal); then every such setting run on the calibration cycles, and
-    the one kept that ends within `soc_tolerance` of the start on each of them at the least
-    mean SOC-corrected fuel (each cycle's relative to its best setting's)."""
+    rule (a coarse grid of s0 run at once, extended where the rule's SOC does not cross its goal
+    in it, then a fine one between the grid points where it crosses); then every such setting run
+    on the calibration cycles, and the one kept that ends within `soc_tolerance` of the start
+    on each of them at the least mean SOC-corrected fuel (each cycle's relative to its best
+    setting's; `_least_within_tolerance`)."""
     settings, env, reward_cfg = preset.settings, preset.env, preset.reward
     start_cost_kj = float(reward_cfg.get("start_cost_kj", 0.0))
     cycles = calibration_cycles(fit_cycle, settings)
@@ -202,8 +246,6 @@ def calibrate_cs(veh: Vehicle, preset: Preset, fit_cycle: Cycle) -> Calibration:
     base_s0 = float(settings["s0_low"])
     cfgs = [_with(reward_cfg, soc_feedback=k, soc_ref_kinetic=kin, equivalence_factor=base_s0,
                   equivalence_factor_scale=1.0) for k, kin in combos]
-    coarse = np.linspace(float(settings["s0_low"]), float(settings["s0_high"]),
-                         int(settings["s0_coarse_points"]))
     start = Setup.build(veh, cyc, env, cfgs[0], candidates.size)
     init_soc, target = start.init_soc, float(start.reward.coeffs["soc_ref"])
 
@@ -215,15 +257,13 @@ def calibrate_cs(veh: Vehicle, preset: Preset, fit_cycle: Cycle) -> Calibration:
     passes = (2 * (len(cyc) - 1) + sum(len(c) - 1 for c in cycles)) * (2 if start_cost_kj else 1)
     bar = _calibration_bar(veh, passes)
     # 1. s0 per (k, kinetic share, fit rule), on the fit cycle
-    traces = run_greedy(veh, cyc, env, cfgs, [coarse - base_s0] * len(combos), candidates,
-                        bar=bar)
-    n = coarse.size
-    fine_grids = []
-    for c, (_, kin) in enumerate(combos):
-        part = traces[c * n:(c + 1) * n]
-        spans = [_crossing(measure(part), goal, coarse) for measure, goal in goals(kin).values()]
-        points = int(settings["s0_fine_points"])
-        fine_grids.append(np.concatenate([np.linspace(lo, hi, points) for lo, hi in spans]))
+    spans = _s0_spans(lambda grids: run_greedy(veh, cyc, env, cfgs, [g - base_s0 for g in grids],
+                                               candidates, bar=bar),
+                      [list(goals(kin).values()) for _, kin in combos], settings, len(cyc) - 1,
+                      bar)
+    points = int(settings["s0_fine_points"])
+    fine_grids = [np.concatenate([np.linspace(lo, hi, points) for lo, hi in pair])
+                  for pair in spans]
     traces = run_greedy(veh, cyc, env, cfgs, [g - base_s0 for g in fine_grids], candidates,
                         bar=bar)
     fitted = []  # (k, kinetic, rule, s0)
@@ -266,11 +306,17 @@ def _scored(veh: Vehicle, cyc: Cycle, traces: np.ndarray, start_cost_kj: float
 def _least_within_tolerance(fuel: np.ndarray, d_soc: np.ndarray, settings: Mapping[str, Any]
                             ) -> tuple[int, np.ndarray, np.ndarray]:
     """The setting (a column of `fuel`, cycles x settings) of least mean fuel relative to each
-    cycle's best among those ending within `soc_tolerance` of the start on every cycle (else
-    the one that misses by least); with the relative fuel and the worst |end SOC - start|."""
+    cycle's best among those ending within `soc_tolerance` of the start on every cycle; with
+    the relative fuel and the worst |end SOC - start|. Where none does, the tolerance is
+    widened to `soc_tolerance_widening` x the least worst miss. Keeping the setting that misses
+    by least, whatever its fuel, cost the 2022 Yaris Hybrid on real training days 9.6 % of fuel
+    there: its 0.76 kWh battery takes one stop's regeneration from 23 m/s as 0.13 of SOC, so the
+    SOC at the last stop of a crop and of the whole days differs by 0.05 under any setting."""
     relative = (fuel / fuel.min(axis=1, keepdims=True)).mean(axis=0)
     worst_d_soc = np.abs(d_soc).max(axis=0)
     tol = float(settings["soc_tolerance"])
+    if worst_d_soc.min() > tol:
+        tol = float(settings["soc_tolerance_widening"]) * float(worst_d_soc.min())
     keys = [(worst_d_soc[i] > tol, relative[i] if worst_d_soc[i] <= tol else worst_d_soc[i])
             for i in range(fuel.shape[1])]
     return min(range(fuel.shape[1]), key=keys.__getitem__), relative, worst_d_soc
@@ -293,13 +339,11 @@ def _hysteresis(veh: Vehicle, env: EnvSettings, cycles: list[Cycle], calib: Cali
     cfgs = [_with(base, start_weight=a, stop_weight=b) for a, b in pairs]
     cyc, s0 = cycles[0], calib.equivalence_factor
     measure, goal = fit_goal
-    coarse = np.linspace(float(settings["s0_low"]), float(settings["s0_high"]),
-                         int(settings["s0_coarse_points"]))
-    traces = run_greedy(veh, cyc, env, cfgs, [coarse - s0] * len(pairs), candidates, init_soc,
-                        bar=bar)
-    n, points = coarse.size, int(settings["s0_fine_points"])
-    fine = [np.linspace(*_crossing(measure(traces[c * n:(c + 1) * n]), goal, coarse), points)
-            for c in range(len(pairs))]
+    spans = _s0_spans(lambda grids: run_greedy(veh, cyc, env, cfgs, [g - s0 for g in grids],
+                                               candidates, init_soc, bar=bar),
+                      [[(measure, goal)]] * len(pairs), settings, len(cyc) - 1, bar)
+    points = int(settings["s0_fine_points"])
+    fine = [np.linspace(*span[0], points) for span in spans]
     traces = run_greedy(veh, cyc, env, cfgs, [g - s0 for g in fine], candidates, init_soc,
                         bar=bar)
     refit = [float(g[int(np.argmin(np.abs(measure(traces[c * points:(c + 1) * points])
