@@ -309,9 +309,10 @@ def _least_within_tolerance(fuel: np.ndarray, d_soc: np.ndarray, settings: Mappi
     cycle's best among those ending within `soc_tolerance` of the start on every cycle; with
     the relative fuel and the worst |end SOC - start|. Where none does, the tolerance is
     widened to `soc_tolerance_widening` x the least worst miss. Keeping the setting that misses
-    by least, whatever its fuel, cost the 2022 Yaris Hybrid on real training days 9.6 % of fuel
-    there: its 0.76 kWh battery takes one stop's regeneration from 23 m/s as 0.13 of SOC, so the
-    SOC at the last stop of a crop and of the whole days differs by 0.05 under any setting."""
+    by least, whatever its fuel, kept for the 2022 Yaris Hybrid on two real training days (its
+    s0 bracket extended) one 9.6 % dearer there than each cycle's best: its 0.76 kWh battery takes
+    one stop's regeneration from 23 m/s as 0.13 of SOC, so the SOC at the last stop of a crop and
+    of the whole days differed by 0.047-0.08 in each of the 48 settings tried."""
     relative = (fuel / fuel.min(axis=1, keepdims=True)).mean(axis=0)
     worst_d_soc = np.abs(d_soc).max(axis=0)
     tol = float(settings["soc_tolerance"])
