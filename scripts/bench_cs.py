@@ -54,6 +54,8 @@ SOC_TOLERANCE = 0.02
 
 
 FUEL = "scored_fuel_kwh"
+# the bench's ten vehicles: the paper's five PHEVs and FASTSim's five HEVs
+VEHICLES = "prius,volt,cmax,i3,sonata,cmax_hev,yaris,prius_two,corolla_cross,rav4"
 
 
 def _train(experiment: str, vehicle: str, seed: int, out: Path, overrides: list[str]) -> dict:
@@ -218,8 +220,7 @@ def dp_check(result: pd.DataFrame, refs: pd.DataFrame, problem: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--experiment", default="cs")
-    parser.add_argument("--vehicles", default="prius,volt,cmax,i3,sonata,cmax_hev,yaris,"
-                                              "prius_two,corolla_cross,rav4")
+    parser.add_argument("--vehicles", default=VEHICLES)
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--cycles", default="wltp_c3,udds,hwfet,nedc,us06")
     parser.add_argument("--jobs", type=int, default=2)

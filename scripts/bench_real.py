@@ -35,7 +35,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from _bench import evaluate_final, train_timed
-from bench_cs import FUEL, SOC_TOLERANCE, _references, metrics_of, paired_bootstrap, problem_of
+from bench_cs import (
+    FUEL,
+    SOC_TOLERANCE,
+    VEHICLES,
+    _references,
+    metrics_of,
+    paired_bootstrap,
+    problem_of,
+)
 
 DAY_LIMIT = 1.03          # x DP's scored fuel, every day
 STRATEGIES = ("rl_real", "aecms_real", "rl_wltp", "aecms_wltp", "ecms", "rule")
@@ -120,8 +128,7 @@ def figure(result: pd.DataFrame, speeds: pd.Series, path: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--vehicles", default="prius,volt,cmax,i3,sonata,cmax_hev,yaris,"
-                                              "prius_two,corolla_cross,rav4")
+    parser.add_argument("--vehicles", default=VEHICLES)
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--days", default="test", help="a split of conf/real_split.yaml")
     parser.add_argument("--jobs", type=int, default=2)
