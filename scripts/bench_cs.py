@@ -229,6 +229,8 @@ def main() -> None:
                         help="score the runs already under --out/runs (no training)")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
+    from hev_rl import runs
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     vehicles = args.vehicles.split(",")
@@ -258,7 +260,7 @@ def main() -> None:
                        for row in train_rows]
         refs = pd.concat([done, pd.DataFrame([r for f in references for r in f.result()])],
                          ignore_index=True)
-        refs.to_csv(refs_path, index=False)
+        runs.write_atomic(refs_path, refs.to_csv(index=False))  # re-read by a later call
         refs = refs[refs.vehicle.isin(vehicles) & refs.cycle.isin(cycles)]
         cells = pd.DataFrame([r for f in evaluations for r in f.result()])
     trains = pd.DataFrame(train_rows)

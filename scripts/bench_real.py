@@ -49,10 +49,6 @@ DAY_LIMIT = 1.03          # x DP's scored fuel, every day
 STRATEGIES = ("rl_real", "aecms_real", "rl_wltp", "aecms_wltp", "ecms", "rule")
 
 
-def _train(experiment: str, vehicle: str, seed: int, out: Path, overrides: list[str]) -> dict:
-    return train_timed(experiment, vehicle, seed, out, overrides)
-
-
 def _evaluate(row: dict, days: list[str], start_cost_kj: float, label: str) -> list[dict]:
     rows = evaluate_final(row, days, lambda res: metrics_of(res, start_cost_kj))
     return [{**r, "strategy": label} for r in rows]
@@ -137,6 +133,7 @@ def main() -> None:
                         help="bench_cs's --out: its cs_engine runs are reused")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
+    from hev_rl import runs
     from hev_rl.resolve import resolve_cycle
     from hev_rl.sim.real import split_days
 
@@ -149,7 +146,7 @@ def main() -> None:
     began = time.perf_counter()
     problems = {v: problem_of("cs_real", v, args.overrides) for v in vehicles}
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        jobs = [(label, v, pool.submit(_train, experiment, v, s, folder, args.overrides))
+        jobs = [(label, v, pool.submit(train_timed, experiment, v, s, folder, args.overrides))
                 for s in seeds for v in vehicles
                 for label, experiment, folder in (("rl_real", "cs_real", out),
                                                   ("rl_wltp", "cs_engine", wltp_out))]
@@ -164,14 +161,15 @@ def main() -> None:
                                    label) for label, v, f in jobs]
         refs = pd.concat([done, pd.DataFrame([r for f in references for r in f.result()])],
                          ignore_index=True)
-        refs.to_csv(refs_path, index=False)
+        # kept for a later call: written whole or not at all
+        runs.write_atomic(refs_path, refs.to_csv(index=False))
         refs = refs[refs.vehicle.isin(vehicles) & refs.cycle.isin(days)]
         cells = pd.DataFrame([r for f in evaluations for r in f.result()])
     result = judge(cells, refs)
-    result.to_csv(out / "bench_real.csv", index=False)
+    runs.write_atomic(out / "bench_real.csv", result.to_csv(index=False))
 
-    speeds = pd.Series({d: resolve_cycle(d).distance_km / (resolve_cycle(d).duration_s / 3600)
-                        for d in days})
+    cycles = {d: resolve_cycle(d) for d in days}
+    speeds = pd.Series({d: c.distance_km / (c.duration_s / 3600) for d, c in cycles.items()})
     table = result.groupby(["cycle", "strategy"]).share_of_dp_pct.mean().unstack()
     table = table[[s for s in STRATEGIES if s in table]]
     table.insert(0, "km/h", speeds[table.index].round(1))
