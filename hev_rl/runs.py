@@ -40,13 +40,13 @@ def timestamp() -> str:
 
 
 def default_run_dir(kind: str, *parts: str) -> Path:
-    """outputs/<kind>/<part>__<part>__<time>, with a suffix if that name is taken now (a name
-    free now may still be taken before the run claims it: `claim_dir` and `StagedDir` move on
-    to the next free name then)."""
+    """outputs/<kind>/<part>__<part>__<time>, unsuffixed even if taken: the suffix (-2, -3, ...)
+    is chosen only when the run claims its folder (`claim_dir`, `StagedDir`), counted from this
+    base. Suffixed here as well, a name taken meanwhile would be suffixed twice (<name>-2-2)."""
     # a part may hold a path separator (a real trace: cmap/4107032_1/2007-05-23): one folder
     name = "__".join([*(str(p).replace("/", "-").replace("\\", "-") for p in parts),
                       timestamp()])
-    return next_free(OUTPUT_ROOT / kind / name)
+    return OUTPUT_ROOT / kind / name
 
 
 def next_free(path: Path) -> Path:

@@ -192,8 +192,9 @@ def run_job(command: str, sweep_dir: str, cfg: DictConfig) -> str:
 
 
 def default_sweep_dir() -> Path:
-    """outputs/multirun/<time> (a suffix if taken: `runs.claim_dir` makes it this sweep's own)."""
-    return runs.next_free(runs.OUTPUT_ROOT / "multirun" / runs.timestamp())
+    """outputs/multirun/<time> (a suffix if taken is chosen by `runs.claim_dir`, which makes it
+    this sweep's own)."""
+    return runs.OUTPUT_ROOT / "multirun" / runs.timestamp()
 
 
 def multirun(command: str, overrides: Sequence[str],

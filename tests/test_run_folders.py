@@ -54,6 +54,32 @@ def test_a_named_folder_another_command_filled_keeps_the_run_and_says_where(tmp_
     assert (final / "x").read_text() == "first" and (kept / "x").read_text() == "second"
 
 
+def test_a_default_name_taken_after_it_was_chosen_is_suffixed_once(tmp_path, monkeypatch):
+    """The name is chosen while another run holds it and a third takes <name>-2 before this run
+    claims: the run goes to <name>-3, not <name>-2-2 (the suffix counted from the base), by
+    either way of claiming."""
+    monkeypatch.setattr(runs, "OUTPUT_ROOT", tmp_path)
+    monkeypatch.setattr(runs, "timestamp", lambda: "20261222-000000")
+    for kind in ("train", "simulate"):
+        base = tmp_path / kind / "prius__hwfet__20261222-000000"
+        base.mkdir(parents=True)
+        (base / "x").write_text("first")
+        chosen = runs.default_run_dir(kind, "prius", "hwfet")  # chosen while base is taken
+        taken = base.with_name(base.name + "-2")
+        taken.mkdir()
+        (taken / "x").write_text("second")
+        if kind == "train":
+            got = runs.claim_dir(chosen, unique=True)
+        else:
+            stage = runs.StagedDir(chosen, unique=True)
+            with stage:
+                pass
+            got = stage.final
+        assert got == base.with_name(base.name + "-3"), got
+        assert sorted(p.name for p in (tmp_path / kind).iterdir()) == [
+            base.name, base.name + "-2", base.name + "-3"]
+
+
 def _claim(path: str, barrier, queue) -> None:
     barrier.wait()
     queue.put(str(runs.claim_dir(Path(path), unique=True)))
