@@ -1,0 +1,86 @@
+"""Why DP costs more on some vehicles: the share of its SOC grid that steps every action.
+
+    python scripts/dp_cost_by_vehicle.py                      # bench_cs's ten vehicles, a real day
+    python scripts/dp_cost_by_vehicle.py --cycle wltp_c3 --no-time
+
+The backward pass (`hev_rl.optimal.kernels.backward_induction_engine`) steps every action once
+from a mid-window SOC and reuses those rows at every grid point whose battery limits come out
+the same (`kernels._same_outcome`); a point where they differ steps every action itself. On a
+small battery the limits depend on SOC near both ends of the window (the charge a 1 s step can
+take or give is below what the motor could move), so that share is large and a pass costs
+several times as much. Printed per vehicle, on the problem bench_cs poses (load-point
+shifting, 30 kJ a start, from the charge-sustaining start): the share, counted with the
+kernel's own functions at the cycle's most common step; and (unless --no-time) one backward
+pass from the relaxed state, as the DP's first, timed in this process, with its ratio to the
+first vehicle's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from bench_cs import VEHICLES
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def stepped_share(problem) -> float:
+    """The share of the grid's points that step every action themselves (`_same_outcome`
+    false against the mid-window reference) at the cycle's most common step length."""
+    from hev_rl.optimal import kernels as K
+    from hev_rl.sim import physics as P
+
+    veh = problem.vehicle.kernel
+    steps, counts = np.unique(np.diff(problem.cycle.time_s), return_counts=True)
+    dt_s = float(steps[np.argmax(counts)])
+    free_out_kw, free_chg_kw = K.free_limits_kw(veh)
+    ref = np.zeros(P.N_SIGNALS)
+    ref[P.CUR_ESS_MAX_KW_OUT], ref[P.CUR_MAX_ESS_CHG_KW] = K._battery_limits(
+        veh, 0.5 * (veh.min_soc + veh.max_soc), dt_s)
+    same = [K._same_outcome(veh, float(soc), dt_s, ref, free_out_kw, free_chg_kw)
+            for soc in problem.soc_grid]
+    return 1.0 - float(np.mean(same))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--vehicles", default=VEHICLES)
+    parser.add_argument("--cycle", default="cmap/4107032_1/2007-05-22",
+                        help="any cycle name (default: a validation day of conf/real_split.yaml)")
+    parser.add_argument("--no-time", action="store_true", help="count only, time no pass")
+    args = parser.parse_args()
+    from hev_rl.optimal.dp import backward
+    from hev_rl.optimal.problem import make_problem
+    from hev_rl.resolve import optimal_settings, resolve_cycle, resolve_vehicle
+    from hev_rl.sim.cycle import crop_cycle
+
+    cyc = resolve_cycle(args.cycle)
+    settings = optimal_settings(load_shifting=True, start_cost_kj=30.0)
+    print(f"{args.cycle}: {len(cyc)} steps; DP grid {settings.soc_points} SOC points; load "
+          "shifting, 30 kJ a start, from the charge-sustaining start")
+    print(f"{'vehicle':14s} {'battery':>9s} {'window':>9s} {'stepped':>8s}"
+          + ("" if args.no_time else f" {'pass_s':>7s} {'x first':>7s}"))
+    first_s = None
+    if not args.no_time:  # the kernel loaded (or compiled) before any pass is timed
+        backward(make_problem(resolve_vehicle(args.vehicles.split(",")[0]),
+                              crop_cycle(cyc, 0, 60, "warm-up"), "cs", settings))
+    for name in args.vehicles.split(","):
+        veh = resolve_vehicle(name)
+        problem = make_problem(veh, cyc, "cs", settings)
+        kv = veh.kernel
+        line = (f"{name:14s} {kv.ess_max_kwh:6.2f} kWh {kv.min_soc:.2f}-{kv.max_soc:.2f} "
+                f"{100 * stepped_share(problem):7.1f}%")
+        if not args.no_time:
+            began = time.perf_counter()
+            backward(problem)
+            pass_s = time.perf_counter() - began
+            first_s = first_s or pass_s
+            line += f" {pass_s:7.1f} {pass_s / first_s:7.2f}"
+        print(line, flush=True)
+
+
+if __name__ == "__main__":
+    main()
