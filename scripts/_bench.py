@@ -1,15 +1,41 @@
 """What the training benchmarks share (scripts/bench_cs.py, scripts/bench_trips.py): one timed
 training of an experiment preset per (vehicle, seed) in its own process, and the same row read
-back from a run trained by an earlier call."""
+back from a run trained by an earlier call; a pool of worker processes that end with the
+benchmark."""
 
 from __future__ import annotations
 
 import os
 import shutil
+import signal
+import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
+
+
+def worker_pool(jobs: int, mp_context=None) -> ProcessPoolExecutor:
+    """A ProcessPoolExecutor whose workers end when the benchmark does, however it ends. A
+    benchmark stopped by a signal it does not handle (`kill`, `pkill -f`, a CI timeout) takes
+    no worker with it: each runs the cell it holds to its end. Measured: two compare_peers
+    workers left so ran 14 and 11 min of CPU beside the next grid and doubled its first seed's
+    training times. Here each worker asks the kernel for SIGTERM when its parent dies (Linux's
+    PR_SET_PDEATHSIG; elsewhere nothing changes)."""
+    return ProcessPoolExecutor(jobs, mp_context=mp_context, initializer=_end_with_parent,
+                               initargs=(os.getpid(),))
+
+
+def _end_with_parent(parent_pid: int) -> None:
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    pr_set_pdeathsig = 1  # <linux/prctl.h>
+    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGTERM))
+    if os.getppid() != parent_pid:  # the parent died before the request took effect
+        os._exit(1)
 
 
 def run_dir_of(out: Path, vehicle: str, seed: int) -> Path:

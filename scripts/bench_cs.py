@@ -40,12 +40,11 @@ import argparse
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from _bench import evaluate_final, preset, train_timed, trained_earlier
+from _bench import evaluate_final, preset, train_timed, trained_earlier, worker_pool
 
 FUEL_LIMIT = {"wltp_c3": 1.03}   # x DP's SOC-corrected fuel; other cycles 1.05
 OTHER_LIMIT = 1.05
@@ -239,7 +238,7 @@ def main() -> None:
 
     began = time.perf_counter()
     problems = {v: problem_of(args.experiment, v, args.overrides) for v in vehicles}
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+    with worker_pool(args.jobs) as pool:
         # Seed-major, so that a benchmark cut short still has every vehicle's first seeds.
         trainings = [pool.submit(_earlier if args.evaluate_only else _train, args.experiment,
                                  v, s, out, args.overrides) for s in seeds for v in vehicles]

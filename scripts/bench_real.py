@@ -29,12 +29,11 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from _bench import evaluate_final, train_timed
+from _bench import evaluate_final, train_timed, worker_pool
 from bench_cs import (
     FUEL,
     SOC_TOLERANCE,
@@ -145,7 +144,7 @@ def main() -> None:
 
     began = time.perf_counter()
     problems = {v: problem_of("cs_real", v, args.overrides) for v in vehicles}
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+    with worker_pool(args.jobs) as pool:
         jobs = [(label, v, pool.submit(train_timed, experiment, v, s, folder, args.overrides))
                 for s in seeds for v in vehicles
                 for label, experiment, folder in (("rl_real", "cs_real", out),

@@ -684,10 +684,11 @@ def main(argv: list[str] | None = None) -> int:
         done = map(_run_one_cell, cells)
     else:
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+
+        from _bench import worker_pool
 
         # Spawned workers: no torch or numba state forked from this process.
-        pool = ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn"))
+        pool = worker_pool(args.jobs, multiprocessing.get_context("spawn"))
         done = pool.map(_run_one_cell, cells)
     for (_, vehicle, seed, _, algo, settings, _, _), frame in zip(cells, done, strict=True):
         frames.append(frame)

@@ -1,0 +1,72 @@
+"""scripts/_bench.py's worker pool: a benchmark killed by a signal it does not handle (as `pkill
+-f compare_peers` does) takes its workers with it. A plain ProcessPoolExecutor's worker runs the
+cell it holds to its end (two did, for 14 and 11 min of CPU, beside the next grid)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
+
+# The benchmark: a pool of one worker holding a 120 s cell, which writes its pid first.
+PARENT = """
+import multiprocessing, sys, time
+sys.path.insert(0, sys.argv[1])
+from _bench import worker_pool
+
+def cell(path):
+    import os, time
+    with open(path + ".tmp", "w") as f:
+        f.write(str(os.getpid()))
+    os.replace(path + ".tmp", path)
+    time.sleep(120)
+
+if __name__ == "__main__":
+    pool = worker_pool(1, multiprocessing.get_context(sys.argv[3]))
+    pool.submit(cell, sys.argv[2])
+    time.sleep(120)
+"""
+
+
+def _running(pid: int) -> bool:
+    """Alive and not a zombie (an orphan's zombie may wait for a PID 1 that never reaps)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+@pytest.mark.parametrize("context", ["spawn", "fork"])
+def test_workers_end_when_the_benchmark_is_killed(context, tmp_path):
+    pid_file, script = tmp_path / "worker.pid", tmp_path / "benchmark.py"
+    script.write_text(PARENT)  # a file, not -c: a spawned worker imports its __main__ by path
+    parent = subprocess.Popen([sys.executable, str(script), str(SCRIPTS), str(pid_file), context])
+    worker = None
+    try:
+        deadline = time.monotonic() + 60
+        while not pid_file.is_file():
+            assert parent.poll() is None, "the benchmark ended before its worker started"
+            assert time.monotonic() < deadline, "the worker never started"
+            time.sleep(0.05)
+        worker = int(pid_file.read_text())
+        assert _running(worker)
+        parent.send_signal(signal.SIGTERM)  # not handled: no executor shutdown runs
+        parent.wait(timeout=60)
+        deadline = time.monotonic() + 60  # the worker's own cell would hold it for 120 s
+        while _running(worker) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _running(worker), "the worker outlived the benchmark"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+        if worker is not None and _running(worker):
+            os.kill(worker, signal.SIGKILL)
