@@ -8,8 +8,9 @@ from a mid-window SOC and reuses those rows at every grid point whose battery li
 the same (`kernels._same_outcome`); a point where they differ steps every action itself. On a
 small battery the limits depend on SOC near both ends of the window (the charge a 1 s step can
 take or give is below what the motor could move), so that share is large and a pass costs
-several times as much. Printed per vehicle, on the problem bench_cs poses (load-point
-shifting, 30 kJ a start, from the charge-sustaining start): the share, counted with the
+several times as much. Printed per vehicle, on the problem bench_real's references solve
+(`--experiment`'s load-point shifting, start price and start SOC, as `bench_cs.problem_of`
+reads them from conf/): the share, counted with the
 kernel's own functions at the cycle's most common step; and (unless --no-time) one backward
 pass from the relaxed state, as the DP's first, timed in this process, with its ratio to the
 first vehicle's.
@@ -22,7 +23,7 @@ import os
 import time
 
 import numpy as np
-from bench_cs import VEHICLES
+from bench_cs import VEHICLES, problem_of
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -50,6 +51,8 @@ def main() -> None:
     parser.add_argument("--vehicles", default=VEHICLES)
     parser.add_argument("--cycle", default="cmap/4107032_1/2007-05-22",
                         help="any cycle name (default: a validation day of conf/real_split.yaml)")
+    parser.add_argument("--experiment", default="cs_real",
+                        help="the preset whose problem DP solves (bench_real's: cs_real)")
     parser.add_argument("--no-time", action="store_true", help="count only, time no pass")
     args = parser.parse_args()
     from hev_rl.optimal.dp import backward
@@ -58,19 +61,27 @@ def main() -> None:
     from hev_rl.sim.cycle import crop_cycle
 
     cyc = resolve_cycle(args.cycle)
-    settings = optimal_settings(load_shifting=True, start_cost_kj=30.0)
-    print(f"{args.cycle}: {len(cyc)} steps; DP grid {settings.soc_points} SOC points; load "
-          "shifting, 30 kJ a start, from the charge-sustaining start")
+    vehicles = args.vehicles.split(",")
+    problems = {v: problem_of(args.experiment, v, []) for v in vehicles}
+
+    def dp_problem(vehicle: str, cycle):
+        posed = problems[vehicle]
+        settings = optimal_settings(load_shifting=posed["load_shifting"],
+                                    start_cost_kj=posed["start_cost_kj"])
+        return make_problem(resolve_vehicle(vehicle), cycle, posed["init_soc"], settings)
+
+    posed = problems[vehicles[0]]
+    print(f"{args.cycle}: {len(cyc)} steps; DP grid {optimal_settings().soc_points} SOC points; "
+          f"experiment={args.experiment}: load shifting {posed['load_shifting']}, "
+          f"{posed['start_cost_kj']:g} kJ a start")
     print(f"{'vehicle':14s} {'battery':>9s} {'window':>9s} {'stepped':>8s}"
           + ("" if args.no_time else f" {'pass_s':>7s} {'x first':>7s}"))
     first_s = None
     if not args.no_time:  # the kernel loaded (or compiled) before any pass is timed
-        backward(make_problem(resolve_vehicle(args.vehicles.split(",")[0]),
-                              crop_cycle(cyc, 0, 60, "warm-up"), "cs", settings))
-    for name in args.vehicles.split(","):
-        veh = resolve_vehicle(name)
-        problem = make_problem(veh, cyc, "cs", settings)
-        kv = veh.kernel
+        backward(dp_problem(vehicles[0], crop_cycle(cyc, 0, 60, "warm-up")))
+    for name in vehicles:
+        problem = dp_problem(name, cyc)
+        kv = problem.vehicle.kernel
         line = (f"{name:14s} {kv.ess_max_kwh:6.2f} kWh {kv.min_soc:.2f}-{kv.max_soc:.2f} "
                 f"{100 * stepped_share(problem):7.1f}%")
         if not args.no_time:
