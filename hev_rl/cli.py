@@ -185,6 +185,7 @@ def train(overrides: list[str] | None = OVERRIDES, show_cfg: bool = CFG,
     """Train a DDPG agent (prioritized replay, MC-dropout critic) on one vehicle and cycle.
 
     Defaults are the paper's set-up: vehicle=prius cycle=wltp_c3 train.episodes=10 seed=0.
+    agent=sac trains soft actor-critic on the same critics and replay (conf/agent/sac.yaml).
     Ctrl-C saves a checkpoint; train.resume=DIR continues. The run folder is the last line.
     """
     from hev_rl.report import format_table

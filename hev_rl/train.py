@@ -1,4 +1,4 @@
-"""`hev-rl train`: DDPG with prioritized replay on one vehicle and one training cycle.
+"""`hev-rl train`: DDPG (or SAC, agent=sac) with prioritized replay on one vehicle and one training cycle.
 
 The loop, top to bottom: seed everything from `cfg.seed`; build the environment (training cycle,
 or the cycle generator's variants), the agent and the replay buffer; then step, store, learn
@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -29,10 +29,9 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from hev_rl import runs
-from hev_rl.agent.ddpg import DDPG
 from hev_rl.agent.nstep import NStepReturns
 from hev_rl.agent.replay import ReplayBuffer
-from hev_rl.agent.settings import make_buffer, make_noise
+from hev_rl.agent.settings import make_agent, make_buffer, make_noise
 from hev_rl.checkpoint import (
     check_finished_training,
     load_checkpoint,
@@ -48,6 +47,9 @@ from hev_rl.progress import progress_bar
 from hev_rl.resolve import Training, resolve_training
 from hev_rl.sim.drive import scored_fuel_kwh
 from hev_rl.tensorboard import TrainingBoard
+
+if TYPE_CHECKING:
+    from hev_rl.agent.settings import Agent
 
 ACT_DIM = 1
 METRIC_COLUMNS = ["episode", "train_return", "total_kwh", "fuel_kwh", "ess_kwh", "final_soc",
@@ -131,7 +133,7 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
 
 
 def train(cfg: DictConfig, overrides: list[str] | None = None,
-          episode_callback: Callable[[int, DDPG], None] | None = None) -> Path:
+          episode_callback: Callable[[int, Agent], None] | None = None) -> Path:
     """Train per `cfg`; returns the run folder. Raises TrainingInterrupted on Ctrl-C.
 
     `episode_callback(episode, agent)` runs after each episode's evaluation and checkpoint (the
@@ -144,7 +146,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None,
 
 
 def train_resolved(training: Training, resuming: bool = False,
-                   episode_callback: Callable[[int, DDPG], None] | None = None) -> Path:
+                   episode_callback: Callable[[int, Agent], None] | None = None) -> Path:
     """`train` on a config `resolve_training` has resolved (the module docstring's loop)."""
     cfg, setup, settings = training.cfg, training.setup, training.agent
     veh, cyc = setup.vehicle, setup.cycle
@@ -158,7 +160,7 @@ def train_resolved(training: Training, resuming: bool = False,
     torch.manual_seed(int(cfg.seed))
     buffer_seed, noise_seed, env_seed, start_seed = np.random.SeedSequence(int(cfg.seed)).spawn(4)
     obs_dim = env.observation_space.shape[0]
-    agent = DDPG(obs_dim, ACT_DIM, settings)
+    agent = make_agent(obs_dim, ACT_DIM, settings)
     buffer = make_buffer(settings, obs_dim, ACT_DIM, buffer_seed)
     noise_rng = np.random.default_rng(noise_seed)
     noise = make_noise(settings, ACT_DIM, noise_rng)
@@ -190,7 +192,7 @@ def train_resolved(training: Training, resuming: bool = False,
 
 
 def _loop(session: _Session, first_reset_seed: int,
-          episode_callback: Callable[[int, DDPG], None] | None) -> None:
+          episode_callback: Callable[[int, Agent], None] | None) -> None:
     """The loop: act, step, store, learn; at an episode's end evaluate, log, checkpoint. Ctrl-C
     (or SIGTERM) ends it after the step it lands in, with a checkpoint of that exact state."""
     cfg, loop, settings = session.cfg, session.loop, session.training.agent
@@ -249,7 +251,7 @@ class _Session:
     """What the loop carries beside its own lines: the settings read once, the learner's update,
     an episode's end (evaluation, metrics.csv, checkpoints), the progress bar and TensorBoard."""
 
-    def __init__(self, cfg: DictConfig, training: Training, env: PowerSplitEnv, agent: DDPG,
+    def __init__(self, cfg: DictConfig, training: Training, env: PowerSplitEnv, agent: Agent,
                  buffer: ReplayBuffer, noise, noise_rng, start_rng, returns: NStepReturns,
                  loop: LoopState, run_dir: Path):
         self.cfg, self.training, self.env, self.agent = cfg, training, env, agent
@@ -298,7 +300,7 @@ class _Session:
             self.buffer.update_priorities(batch.index, out["td_error"])
             self.board.update(self.agent, out, batch, self.buffer, progress)
 
-    def end_episode(self, episode_callback: Callable[[int, DDPG], None] | None) -> None:
+    def end_episode(self, episode_callback: Callable[[int, Agent], None] | None) -> None:
         """Evaluate (every train.eval_every_episodes, and the last), append the episode's row to
         metrics.csv, checkpoint, then start the next."""
         loop, run_dir = self.loop, self.run_dir
@@ -383,17 +385,18 @@ def _metrics_row(loop: LoopState, ev, wall_s: float, updates: int,
             "scored_fuel_kwh": scored_fuel_kwh(ev.result, start_cost_kj)}
 
 
-def exploration_action(agent: DDPG, obs: np.ndarray, noise, rng: np.random.Generator,
+def exploration_action(agent: Agent, obs: np.ndarray, noise, rng: np.random.Generator,
                        epsilon: float, warm_up: bool) -> np.ndarray:
     """The action taken in training: uniform in [-1, 1] during the warm-up and, after it, with
-    probability epsilon; otherwise the actor's plus the exploration noise, clipped."""
+    probability epsilon; otherwise the agent's exploring action (DDPG: the actor's plus the
+    exploration noise, clipped; SAC: a draw from its actor, from `rng`)."""
     if warm_up:
         return rng.uniform(-1.0, 1.0, ACT_DIM)
     if epsilon and rng.random() < epsilon:
         # A uniform action now and then keeps every split reachable, whatever the actor has
         # converged to (Gaussian noise around a saturated actor stays on its side).
         return rng.uniform(-1.0, 1.0, ACT_DIM)
-    return np.clip(agent.act(obs)[0] + noise(), -1.0, 1.0)
+    return agent.explore(obs, noise, rng)
 
 
 def _copy_atomic(source: Path, target: Path) -> None:
@@ -454,7 +457,7 @@ def episode_start(cfg: DictConfig, env: PowerSplitEnv, rng: np.random.Generator)
     return options
 
 
-def _restore(path: Path, veh, agent: DDPG, buffer: ReplayBuffer, noise, noise_rng, start_rng,
+def _restore(path: Path, veh, agent: Agent, buffer: ReplayBuffer, noise, noise_rng, start_rng,
              env, returns: NStepReturns) -> LoopState:
     state = load_checkpoint(path, veh.describe())
     agent.load_state_dict(state["agent"])

@@ -15,14 +15,14 @@ import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 from hev_rl import runs
-from hev_rl.agent.ddpg import DDPG
+from hev_rl.agent.settings import make_agent
 from hev_rl.benchmarks import optimal as benchmark
 from hev_rl.checkpoint import check_finished_training, load_checkpoint
 from hev_rl.config import load_run_config, vehicle_from_config
@@ -35,6 +35,9 @@ from hev_rl.resolve import resolve_cycle, resolve_env
 from hev_rl.sim.cycle import Cycle, cycle_from_config
 from hev_rl.sim.drive import Result, scored_fuel_kwh
 from hev_rl.sim.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from hev_rl.agent.settings import Agent
 
 # A strategy within this of the reference's maximum speed miss follows the trace (issue 3's test).
 TRACE_SLACK_MPS = 0.1
@@ -78,10 +81,10 @@ class TrainedRun:
         of charge training wrote as numbers)."""
         return resolve_env(self.vehicle, self.cycle, self.env_cfg, self.reward_cfg)
 
-    def policy(self, checkpoint: str) -> DDPG:
+    def policy(self, checkpoint: str) -> Agent:
         path = self.run_dir / "checkpoints" / checkpoint
         state = load_checkpoint(path, self.vehicle.describe())
-        agent = DDPG(self.setup.env.observation.dim, 1, self.cfg.agent)
+        agent = make_agent(self.setup.env.observation.dim, 1, self.cfg.agent)
         agent.load_state_dict(state["agent"])
         return agent
 

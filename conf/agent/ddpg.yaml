@@ -1,5 +1,7 @@
 # DDPG with prioritized replay and a Monte-Carlo-dropout critic (hev_rl/agent).
 # Networks as in the paper: actor 2 x 100; critic 100-100-50 with dropout before each layer.
+# agent=sac (conf/agent/sac.yaml) is soft actor-critic on the same settings.
+algorithm: ddpg
 actor_hidden: [100, 100]
 critic_hidden: [100, 100, 50]
 critic_dropout: 0.1

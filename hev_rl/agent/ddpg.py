@@ -121,6 +121,11 @@ class DDPG:
         better = self._q_numpy(obs, alt) > self._q_numpy(obs, u)
         return np.where(better[:, None], alt, u)
 
+    def explore(self, obs: np.ndarray, noise, rng: np.random.Generator) -> np.ndarray:
+        """The training action: the policy's plus the exploration noise, clipped (`rng` is
+        SAC's; the noise holds its own)."""
+        return np.clip(self.act(obs)[0] + noise(), -1.0, 1.0)
+
     def update(self, batch: Batch) -> dict[str, Any]:
         """One gradient step of critic and actor on `batch`; returns TD errors and losses.
         With agent.flush_subnormals, subnormal floats are 0 in the step (hev_rl/agent/

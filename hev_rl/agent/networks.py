@@ -8,6 +8,7 @@ arithmetic (it was a quarter of a training run's time).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -88,6 +89,69 @@ class Actor(nn.Module):
             return np.tanh(_numpy_relu_stack(weights, np.asarray(obs, dtype=np.float32)))
 
         return act
+
+
+class GaussianActor(nn.Module):
+    """obs -> a tanh-squashed Gaussian over u in [-1, 1] (SAC's actor): ReLU hidden layers, the
+    last layer's outputs the mean and the log standard deviation of the pre-tanh action z.
+    u = tanh(z); the deterministic policy (evaluation) is tanh(mean)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int],
+                 log_std_min: float, log_std_max: float):
+        super().__init__()
+        self.act_dim = int(act_dim)
+        self.layers = _linear_stack(obs_dim, hidden, 2 * act_dim)
+        self.log_std_min, self.log_std_max = float(log_std_min), float(log_std_max)
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, log_std) of z, log_std clamped to its range (an unbounded spread would let
+        the entropy bonus push it without limit where Q is flat)."""
+        x = obs
+        for layer in self.layers[:-1]:
+            x = torch.relu(F.linear(x, layer.weight, layer.bias))
+        last = self.layers[-1]
+        out = F.linear(x, last.weight, last.bias)
+        mean, log_std = out[..., :self.act_dim], out[..., self.act_dim:]
+        return mean, log_std.clamp(self.log_std_min, self.log_std_max)
+
+    def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """A reparameterised draw u = tanh(mean + std * eps), eps from torch's generator; returns
+        u, its log-density (n,) and the deterministic action tanh(mean). The density of the
+        squash: log N(z) - sum log(1 - tanh(z)^2), the last written 2 (log 2 - z - softplus(-2z))
+        so that it stays finite where tanh saturates."""
+        mean, log_std = self(obs)
+        std = log_std.exp()
+        eps = torch.randn_like(mean)
+        z = mean + std * eps
+        log_normal = -0.5 * eps.pow(2) - log_std - 0.5 * math.log(2.0 * math.pi)
+        log_squash = 2.0 * (math.log(2.0) - z - F.softplus(-2.0 * z))
+        log_prob = (log_normal - log_squash).sum(-1)
+        return torch.tanh(z), log_prob, torch.tanh(mean)
+
+    def numpy_policy(self):
+        """The deterministic policy tanh(mean) in numpy, on views of the live parameters (as
+        `Actor.numpy_policy`)."""
+        weights = _numpy_weights(self.layers)
+        act_dim = self.act_dim
+
+        def act(obs: np.ndarray) -> np.ndarray:
+            out = _numpy_relu_stack(weights, np.asarray(obs, dtype=np.float32))
+            return np.tanh(out[:, :act_dim])
+
+        return act
+
+    def numpy_sampler(self):
+        """(obs, rng) -> a draw tanh(mean + std * eps), eps from the numpy generator `rng` (the
+        training loop's exploration generator, so that acting never moves torch's)."""
+        weights = _numpy_weights(self.layers)
+        act_dim, low, high = self.act_dim, self.log_std_min, self.log_std_max
+
+        def sample(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+            out = _numpy_relu_stack(weights, np.asarray(obs, dtype=np.float32))
+            mean, log_std = out[:, :act_dim], np.clip(out[:, act_dim:], low, high)
+            return np.tanh(mean + np.exp(log_std) * rng.standard_normal(mean.shape))
+
+        return sample
 
 
 def dropout_mask(x: torch.Tensor, p: float) -> torch.Tensor:

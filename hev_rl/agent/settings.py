@@ -8,12 +8,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hev_rl.errors import HevRlError
 
+if TYPE_CHECKING:
+    from hev_rl.agent.ddpg import DDPG
+    from hev_rl.agent.sac import SAC
+
+    Agent = DDPG | SAC  # what `make_agent` builds: one interface (act, explore, update, ...)
+
+ALGORITHMS = ("ddpg", "sac")
 REPLAY_TYPES = ("prioritized", "uniform")
 NOISE_TYPES = ("gaussian", "ou")
 
@@ -48,6 +55,17 @@ class ReplaySettings:
 
 
 @dataclass(frozen=True)
+class SACSettings:
+    """conf/agent/sac.yaml's `sac` block: the stochastic actor and its entropy coefficient."""
+    init_alpha: float    # entropy coefficient at the start, in reward units
+    autotune: bool       # alpha tuned toward target_entropy (false: fixed at init_alpha)
+    alpha_lr: float
+    target_entropy: float  # per action dimension, nats
+    log_std_min: float
+    log_std_max: float
+
+
+@dataclass(frozen=True)
 class DDPGSettings:
     """conf/agent/ddpg.yaml, checked (its comments say why each default)."""
 
@@ -75,6 +93,9 @@ class DDPGSettings:
     action_prior: float
     noise: NoiseSettings
     replay: ReplaySettings
+    # ddpg | sac (conf/agent/sac.yaml); a run saved before the choice existed is DDPG.
+    algorithm: str = "ddpg"
+    sac: SACSettings | None = None
 
     @classmethod
     def from_config(cls, a: Mapping[str, Any]) -> DDPGSettings:
@@ -122,6 +143,13 @@ class DDPGSettings:
                                        and not isinstance(switch, bool) and -1 <= switch <= 1):
             raise HevRlError(f"agent.switch_action={switch!r}: must be null (off) or an action "
                              "in [-1, 1] (-1: engine off)")
+        algorithm = a.get("algorithm", "ddpg")
+        if algorithm not in ALGORITHMS:
+            raise HevRlError(f"agent.algorithm={algorithm!r}: allowed {', '.join(ALGORITHMS)} "
+                             "(agent=ddpg or agent=sac)")
+        sac = _sac_settings(a) if algorithm == "sac" else None
+        if sac is not None and switch is not None:
+            raise HevRlError("agent.switch_action is DDPG's: with agent=sac set it to null")
         if replay["type"] not in REPLAY_TYPES:
             raise HevRlError(f"agent.replay.type={replay['type']!r}: allowed "
                              f"{', '.join(REPLAY_TYPES)}")
@@ -140,7 +168,37 @@ class DDPGSettings:
             NoiseSettings(noise["type"], float(noise["sigma"]), float(noise["ou_theta"]),
                           float(noise["epsilon"])),
             ReplaySettings(replay["type"], float(replay["alpha"]), float(replay["beta0"]),
-                           float(replay["eps"])))
+                           float(replay["eps"])), algorithm, sac)
+
+
+def _sac_settings(a: Mapping[str, Any]) -> SACSettings:
+    if "sac" not in a:
+        raise HevRlError("agent.algorithm=sac needs an agent.sac block: compose agent=sac "
+                         "(conf/agent/sac.yaml)")
+    s = a["sac"]
+    _positive("agent.sac.init_alpha", s["init_alpha"])
+    _positive("agent.sac.alpha_lr", s["alpha_lr"])
+    _in_range("agent.sac.target_entropy", s["target_entropy"], -float("inf"), float("inf"),
+              "a number (nats per action dimension)")
+    if not s["log_std_min"] < s["log_std_max"]:
+        raise HevRlError(f"agent.sac: log_std_min={s['log_std_min']} must be below "
+                         f"log_std_max={s['log_std_max']}")
+    return SACSettings(float(s["init_alpha"]), bool(s["autotune"]), float(s["alpha_lr"]),
+                       float(s["target_entropy"]), float(s["log_std_min"]),
+                       float(s["log_std_max"]))
+
+
+def make_agent(obs_dim: int, act_dim: int, settings: DDPGSettings | Mapping[str, Any]) -> Agent:
+    """The agent the settings name (agent.algorithm): DDPG or SAC, on the same networks' sizes,
+    replay and n-step returns."""
+    cfg = settings if isinstance(settings, DDPGSettings) else DDPGSettings.from_config(settings)
+    if cfg.algorithm == "sac":
+        from hev_rl.agent.sac import SAC
+
+        return SAC(obs_dim, act_dim, cfg)
+    from hev_rl.agent.ddpg import DDPG
+
+    return DDPG(obs_dim, act_dim, cfg)
 
 
 def make_buffer(settings: DDPGSettings, obs_dim: int, act_dim: int,

@@ -5,16 +5,19 @@ critic's MC-dropout estimate of Q along the trajectory."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
-from hev_rl.agent.ddpg import DDPG
 from hev_rl.controllers.base import EpisodeController
 from hev_rl.powersplit.episodes import EpisodeBatch
 from hev_rl.powersplit.setup import Setup
 from hev_rl.sim.cycle import Cycle
 from hev_rl.sim.drive import Result, result_from_traces
+
+if TYPE_CHECKING:
+    from hev_rl.agent.settings import Agent
 
 # The MC-dropout passes at evaluation draw from their own generator, so evaluating never moves
 # the training RNG (a run with evaluations trains exactly as one without).
@@ -33,7 +36,7 @@ class PolicyController(EpisodeController):
     """The agent's deterministic action from each step's observation, in the environment it was
     trained in (`setup`: its action map, shield and policy form, direct or aecms_residual)."""
 
-    def __init__(self, agent: DDPG, setup: Setup, name: str = "rl"):
+    def __init__(self, agent: Agent, setup: Setup, name: str = "rl"):
         super().__init__(setup)
         self.agent, self.name = agent, name
 
@@ -60,7 +63,7 @@ class PolicyController(EpisodeController):
                           float(q_std.mean()))
 
 
-def evaluate_policy(agent: DDPG, setup: Setup, cyc: Cycle | None = None,
+def evaluate_policy(agent: Agent, setup: Setup, cyc: Cycle | None = None,
                     label: str = "rl") -> Evaluation:
     """`PolicyController(agent, setup, label).evaluate(cyc)` (default: the setup's cycle)."""
     return PolicyController(agent, setup, label).evaluate(cyc or setup.cycle)
