@@ -2,7 +2,9 @@
 # returns: a stochastic (tanh-Gaussian) actor that climbs Q averaged over its own draws plus an
 # entropy bonus, twin critics. `hev-rl train experiment=cs_engine agent=sac`. The experiment's
 # agent settings (gamma, n_step, the action prior) apply to it as to DDPG; agent.noise.sigma
-# and type do not (SAC explores with its own draws), agent.noise.epsilon does.
+# and type do not (SAC explores with its own draws), agent.noise.epsilon does. Measured on the
+# validation days with experiment=cs_engine and cs_real: it ties DDPG (-0.05 to +0.06 points of
+# DP) in about 2 x its time (scripts/results/bench_real_validation_sac.txt), so no preset uses it.
 defaults:
   - ddpg
   - _self_
