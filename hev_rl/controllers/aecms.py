@@ -120,7 +120,7 @@ def run_greedy(veh: Vehicle, cyc: Cycle, env: EnvSettings,
     s = np.empty(episodes.n_runs)
     for i in range(1, len(cyc)):
         for reward, lo, hi in zip(rewards, bounds[:-1], bounds[1:], strict=True):
-            s[lo:hi] = episodes.equivalence(reward)[lo:hi]
+            s[lo:hi] = episodes.equivalence(reward, np.arange(lo, hi))
         applied = episodes.step(episodes.actions.greedy_actions(
             episodes, candidates, s + offsets, start_kj, stop_kj))[2]
         if shares is not None:

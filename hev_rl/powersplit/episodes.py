@@ -149,11 +149,15 @@ class EpisodeBatch:
         integral = self.soc_integral[runs].copy() if self.reward.trip else None
         return soc_ref, demand, integral
 
-    def equivalence(self, reward: Any = None) -> np.ndarray:
+    def equivalence(self, reward: Any = None, runs: np.ndarray | None = None) -> np.ndarray:
         """Each run's equivalent-fuel s for the step about to be taken (the reward's, or
-        `reward`'s, an equivalent-fuel Reward): at the SOC, reference and speed it starts from."""
+        `reward`'s, an equivalent-fuel Reward): at the SOC, reference and speed it starts from;
+        for the runs `runs` only, if given (A-ECMS's calibration prices each config's runs with
+        its own reward: asked for every run, that was a quarter of a calibration's time)."""
         reward = self.reward if reward is None else reward
-        runs = np.arange(self.n_runs)
+        runs = np.arange(self.n_runs) if runs is None else np.asarray(runs)
+        if runs.size == 0:  # a config with no runs in this pass (a grid extended for others)
+            return np.empty(0)
         prev = np.array([self.traces[b][self.index[b]] for b in runs])
         soc_ref, _, integral = self._reward_inputs(runs)
         return reward.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], integral)
