@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -29,9 +29,10 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from hev_rl import runs
+from hev_rl.agent.factory import Agent, make_agent
 from hev_rl.agent.nstep import NStepReturns
 from hev_rl.agent.replay import ReplayBuffer
-from hev_rl.agent.settings import make_agent, make_buffer, make_noise
+from hev_rl.agent.settings import make_buffer, make_noise
 from hev_rl.checkpoint import (
     check_finished_training,
     load_checkpoint,
@@ -47,9 +48,6 @@ from hev_rl.progress import progress_bar
 from hev_rl.resolve import Training, resolve_training
 from hev_rl.sim.drive import scored_fuel_kwh
 from hev_rl.tensorboard import TrainingBoard
-
-if TYPE_CHECKING:
-    from hev_rl.agent.settings import Agent
 
 ACT_DIM = 1
 METRIC_COLUMNS = ["episode", "train_return", "total_kwh", "fuel_kwh", "ess_kwh", "final_soc",

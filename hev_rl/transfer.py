@@ -15,14 +15,14 @@ import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 from hev_rl import runs
-from hev_rl.agent.settings import make_agent
+from hev_rl.agent.factory import Agent, make_agent
 from hev_rl.benchmarks import optimal as benchmark
 from hev_rl.checkpoint import check_finished_training, load_checkpoint
 from hev_rl.config import load_run_config, vehicle_from_config
@@ -35,9 +35,6 @@ from hev_rl.resolve import resolve_cycle, resolve_env
 from hev_rl.sim.cycle import Cycle, cycle_from_config
 from hev_rl.sim.drive import Result, scored_fuel_kwh
 from hev_rl.sim.vehicle import Vehicle
-
-if TYPE_CHECKING:
-    from hev_rl.agent.settings import Agent
 
 # A strategy within this of the reference's maximum speed miss follows the trace (issue 3's test).
 TRACE_SLACK_MPS = 0.1

@@ -14,10 +14,11 @@ import torch
 from test_learner import OBS_DIM, make_batch, np_critic, pattern_dropout_mask, weights_of  # noqa: I001
 
 from hev_rl.agent import networks
+from hev_rl.agent.factory import make_agent
 from hev_rl.agent.networks import GaussianActor
 from hev_rl.agent.replay import PrioritizedReplayBuffer
 from hev_rl.agent.sac import SAC
-from hev_rl.agent.settings import DDPGSettings, make_agent
+from hev_rl.agent.settings import DDPGSettings
 from hev_rl.config import compose
 from hev_rl.errors import HevRlError
 

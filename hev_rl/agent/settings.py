@@ -8,17 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from hev_rl.errors import HevRlError
-
-if TYPE_CHECKING:
-    from hev_rl.agent.ddpg import DDPG
-    from hev_rl.agent.sac import SAC
-
-    Agent = DDPG | SAC  # what `make_agent` builds: one interface (act, explore, update, ...)
 
 ALGORITHMS = ("ddpg", "sac")
 REPLAY_TYPES = ("prioritized", "uniform")
@@ -186,19 +180,6 @@ def _sac_settings(a: Mapping[str, Any]) -> SACSettings:
     return SACSettings(float(s["init_alpha"]), bool(s["autotune"]), float(s["alpha_lr"]),
                        float(s["target_entropy"]), float(s["log_std_min"]),
                        float(s["log_std_max"]))
-
-
-def make_agent(obs_dim: int, act_dim: int, settings: DDPGSettings | Mapping[str, Any]) -> Agent:
-    """The agent the settings name (agent.algorithm): DDPG or SAC, on the same networks' sizes,
-    replay and n-step returns."""
-    cfg = settings if isinstance(settings, DDPGSettings) else DDPGSettings.from_config(settings)
-    if cfg.algorithm == "sac":
-        from hev_rl.agent.sac import SAC
-
-        return SAC(obs_dim, act_dim, cfg)
-    from hev_rl.agent.ddpg import DDPG
-
-    return DDPG(obs_dim, act_dim, cfg)
 
 
 def make_buffer(settings: DDPGSettings, obs_dim: int, act_dim: int,

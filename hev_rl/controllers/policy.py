@@ -5,19 +5,16 @@ critic's MC-dropout estimate of Q along the trajectory."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
+from hev_rl.agent.factory import Agent
 from hev_rl.controllers.base import EpisodeController
 from hev_rl.powersplit.episodes import EpisodeBatch
 from hev_rl.powersplit.setup import Setup
 from hev_rl.sim.cycle import Cycle
 from hev_rl.sim.drive import Result, result_from_traces
-
-if TYPE_CHECKING:
-    from hev_rl.agent.settings import Agent
 
 # The MC-dropout passes at evaluation draw from their own generator, so evaluating never moves
 # the training RNG (a run with evaluations trains exactly as one without).
