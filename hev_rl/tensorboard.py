@@ -57,6 +57,9 @@ class TrainingBoard:
         w.add_scalar("update/critic_loss", out["critic_loss"], step)
         w.add_scalar("update/actor_loss", out["actor_loss"], step)
         w.add_scalar("update/td_error_abs", float(np.mean(np.abs(out["td_error"]))), step)
+        for key in ("alpha", "entropy"):  # SAC's entropy coefficient and its actor's entropy
+            if key in out:
+                w.add_scalar(f"update/{key}", out[key], step)
         with torch.random.fork_rng(devices=[]):  # training's dropout stream stays untouched
             q_mean, q_std = agent.q_estimate(batch.obs, batch.action)
         w.add_scalar("update/q_mean", float(np.mean(q_mean)), step)

@@ -255,6 +255,9 @@ _CALL_ONLY = {"seed", "run_dir", "tune.study_name", "tune.storage", "tune.n_tria
               "tune.pruner.n_warmup_steps",
               "train.progress", "train.tensorboard", "train.resume", "train.interrupt_at_step"}
 SETUP_ATTR = "hev_rl_setup"
+# Config keys added since set-ups were first recorded, with the value a study made before them
+# trained with (agent=sac came with agent.algorithm; every earlier study is DDPG).
+_ADDED_SINCE = {"agent.algorithm": "ddpg"}
 
 
 def study_setup(cfg: DictConfig) -> dict[str, Any]:
@@ -276,7 +279,9 @@ def check_study_setup(study, cfg: DictConfig) -> None:
     if recorded is None:
         study.set_user_attr(SETUP_ATTR, json.dumps(mine, sort_keys=True, default=str))
         return
-    theirs = json.loads(recorded)
+    # a key added to the config after the study was recorded reads as the value that
+    # reproduces what it had then
+    theirs = {**_ADDED_SINCE, **json.loads(recorded)}
     mine = json.loads(json.dumps(mine, sort_keys=True, default=str))
     # what names a set-up first (the preset, the vehicle, the cycle), then the rest
     first = ("experiment_name", "vehicle.", "cycle.", "reward.type", "tune.objective")

@@ -75,33 +75,53 @@ def test_acting_is_the_mean_and_exploring_a_draw_from_the_given_generator():
 
 
 @pytest.mark.parametrize("twin", [False, True])
-def test_td_error_is_the_soft_target_by_hand(monkeypatch, twin):
-    """target = scale r + gamma (1 - done) (min_i Q'_i(s', u') - alpha scale log pi(u'|s')),
-    u' drawn from the current actor (the draws pinned to a pattern)."""
+def test_one_update_is_the_soft_targets_and_losses_by_hand(monkeypatch, twin):
+    """TD error: scale r + discount (1 - done) (min_i Q'_i(s', u') - alpha scale log pi(u'|s')),
+    u' drawn from the current actor, each transition's own discount (an n-step return's);
+    critic loss: the importance-weighted mean square; actor loss: mean(alpha scale log pi(u|s)
+    - min_i Q_i(s, u)) on the critics just stepped, plus the pull of tanh(mean) to the prior.
+    The draws are pinned to a pattern, the dropout masks too."""
     monkeypatch.setattr(networks, "dropout_mask", pattern_dropout_mask)
     pattern = torch.linspace(-1.5, 1.5, 8).reshape(8, 1)
     monkeypatch.setattr(torch, "randn_like", lambda x: pattern.clone().to(x.dtype))
     torch.manual_seed(3)
-    agent = SAC(OBS_DIM, 1, sac_settings(f"agent.twin_critics={str(twin).lower()}"))
-    with torch.no_grad():  # the targets away from the online critics, so a mix-up shows
-        for net in agent.critic_targets:
+    agent = SAC(OBS_DIM, 1, sac_settings(f"agent.twin_critics={str(twin).lower()}",
+                                         "agent.action_prior_weight=0.3"))
+    with torch.no_grad():  # the targets and the twins apart, so that a mix-up shows
+        for net in [*agent.critic_targets, *agent.critics[1:]]:
             for param in net.parameters():
                 param.add_(0.3 * torch.randn(param.shape))
-    batch = make_batch(np.random.default_rng(3), 8, done=np.array([0, 1] * 4))
-    mean, log_std = np_gaussian(agent.actor, batch.next_obs)
+        for net in agent.critics[1:]:  # the twin below the first: the minimum is the twin's
+            net.layers[-1].bias.sub_(2.0)
+    rng = np.random.default_rng(3)
+    batch = make_batch(rng, 8, done=np.array([0, 1] * 4),
+                       weight=rng.uniform(0.2, 1.0, 8))._replace(
+        discount=(0.9 ** np.array([1, 3, 10, 2, 1, 5, 7, 1])).astype(np.float32))
     eps = pattern.numpy().astype(np.float64)
-    z = mean + np.exp(log_std) * eps
-    next_u = np.tanh(z)
-    log_prob = (-0.5 * eps ** 2 - log_std - 0.5 * np.log(2 * np.pi)
-                - np.log(1.0 - next_u ** 2))[:, 0]
+
+    def draw(actor, obs):
+        mean, log_std = np_gaussian(actor, obs)
+        u = np.tanh(mean + np.exp(log_std) * eps)
+        log_prob = (-0.5 * eps ** 2 - log_std - 0.5 * np.log(2 * np.pi) - np.log(1.0 - u ** 2))
+        return u, log_prob[:, 0], np.tanh(mean)
+
+    next_u, next_log_prob, _ = draw(agent.actor, batch.next_obs)
     next_q = np.min([np_critic(t, batch.next_obs, next_u, False, 0.5)
                      for t in agent.critic_targets], axis=0)
     alpha = 0.7 * 0.5
-    target = 0.5 * batch.reward + 0.9 * (1.0 - batch.terminated) * (next_q - alpha * log_prob)
-    expected = target - np_critic(agent.critic, batch.obs, batch.action, True, 0.5)
-    assert np.abs(0.9 * alpha * log_prob[::2]).min() > 1e-3  # the entropy term shows
+    target = 0.5 * batch.reward + batch.discount * (1.0 - batch.terminated) * (
+        next_q - alpha * next_log_prob)
+    errors = [target - np_critic(c, batch.obs, batch.action, True, 0.5) for c in agent.critics]
+    assert np.abs(0.9 * alpha * next_log_prob[::2]).min() > 1e-3  # the entropy term shows
+    actor_before = copy.deepcopy(agent.actor)
     out = agent.update(batch)
-    np.testing.assert_allclose(out["td_error"], expected, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(out["td_error"], errors[0], rtol=1e-4, atol=1e-4)
+    critic_loss = sum(np.mean(batch.weight * e ** 2) for e in errors)
+    assert out["critic_loss"] == pytest.approx(critic_loss, rel=1e-4)
+    u, log_prob, mean_u = draw(actor_before, batch.obs)
+    q = np.min([np_critic(c, batch.obs, u, False, 0.5) for c in agent.critics], axis=0)
+    actor_loss = np.mean(alpha * log_prob - q) + 0.3 * np.mean((mean_u + 1.0) ** 2)
+    assert out["actor_loss"] == pytest.approx(actor_loss, rel=1e-4, abs=1e-5)
 
 
 @pytest.mark.parametrize("target_entropy, direction", [(-8.0, -1), (3.0, +1)])

@@ -337,6 +337,24 @@ def test_a_study_refuses_a_call_of_another_set_up(tmp_path):
     check("tune.study_name=other", f"run_dir={tmp_path / 'other'}", "vehicle=volt")  # its own
 
 
+def test_a_study_recorded_before_agent_algorithm_existed_takes_ddpg_and_refuses_sac(tmp_path):
+    """A set-up recorded before agent.algorithm was a key (every such study trained DDPG) is
+    continued by a DDPG call and refused to a SAC one."""
+    import json
+
+    from hev_rl.errors import HevRlError
+    from hev_rl.tune import SETUP_ATTR, check_study_setup, study_setup
+
+    cfg = compose("tune", [f"run_dir={tmp_path / 'study'}"])
+    study = load_study(cfg)
+    old = {k: v for k, v in study_setup(cfg).items() if k != "agent.algorithm"}
+    study.set_user_attr(SETUP_ATTR, json.dumps(old, sort_keys=True, default=str))
+    check_study_setup(study, cfg)
+    sac = compose("tune", [f"run_dir={tmp_path / 'study'}", "agent=sac"])
+    with pytest.raises(HevRlError, match="agent.algorithm: 'ddpg' there, 'sac' here"):
+        check_study_setup(study, sac)
+
+
 def test_the_studys_figures_print_no_optuna_warning(tmp_path, recwarn):
     """With few trials Optuna's importance evaluator warns that every importance is equal (a
     UserWarning that printed with its file path after each `hev-rl tune`); write_outputs keeps

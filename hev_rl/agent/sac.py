@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -40,10 +41,12 @@ from hev_rl.agent.subnormals import flushed_subnormals
 
 
 class SAC:
-    def __init__(self, obs_dim: int, act_dim: int, settings: DDPGSettings):
-        cfg = settings
+    def __init__(self, obs_dim: int, act_dim: int, settings: DDPGSettings | Mapping[str, Any]):
+        """`settings`: conf/agent/sac.yaml's, checked (`DDPGSettings`; a config mapping is
+        checked here)."""
+        cfg = settings if isinstance(settings, DDPGSettings) else DDPGSettings.from_config(settings)
         if cfg.sac is None:
-            raise ValueError("SAC needs settings with a sac block (DDPGSettings.from_config)")
+            raise ValueError("SAC needs agent.algorithm=sac settings (compose agent=sac)")
         sac = cfg.sac
         self.settings = cfg
         self.gamma = float(cfg.gamma)

@@ -12,7 +12,11 @@ does not change a result (tests/test_threads.py).
 
 import os
 
-import numba
+# Through the environment, not numba.config alone: numba's compiler re-reads its config from
+# the environment (config.reload_config), which would put a value set only in numba.config
+# back to "default"; and child processes inherit it.
+os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
 
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
+import numba  # noqa: E402  (after the variable, which numba reads on import)
+
+numba.config.THREADING_LAYER = os.environ["NUMBA_THREADING_LAYER"]
