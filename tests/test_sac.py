@@ -5,13 +5,19 @@ direction, a bandit it must solve, the state round trip, and a training run resu
 from __future__ import annotations
 
 import copy
-import io
 
 import numpy as np
 import pandas as pd
 import pytest
 import torch
-from test_learner import OBS_DIM, make_batch, np_critic, pattern_dropout_mask, weights_of  # noqa: I001
+from test_learner import (  # noqa: I001
+    OBS_DIM,
+    make_batch,
+    np_critic,
+    pattern_dropout_mask,
+    serialised,
+    weights_of,
+)
 
 from hev_rl.agent import networks
 from hev_rl.agent.factory import make_agent
@@ -159,13 +165,6 @@ def test_sac_solves_a_one_state_bandit():
             batch = buffer.sample(32, progress=step / 400)
             buffer.update_priorities(batch.index, agent.update(batch)["td_error"])
     assert abs(float(agent.act(obs)[0, 0]) - 0.4) < 0.1
-
-
-def serialised(state: dict) -> dict:
-    buffer = io.BytesIO()
-    torch.save(state, buffer)
-    buffer.seek(0)
-    return torch.load(buffer, weights_only=True)
 
 
 def test_state_round_trip_continues_the_next_update_bit_identically():

@@ -37,6 +37,25 @@ from hev_rl.agent.settings import DDPGSettings
 from hev_rl.agent.subnormals import flushed_subnormals
 
 
+def clip_norm_(grads: list[torch.Tensor], max_norm: float | None) -> list[torch.Tensor]:
+    """The gradients scaled in place to a total norm of `max_norm` at most (None: as they are)."""
+    if max_norm:
+        norm = torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))
+        scale = min(1.0, max_norm / (float(norm) + 1e-6))
+        if scale < 1.0:
+            torch._foreach_mul_(grads, scale)
+    return grads
+
+
+def q_in_reward_units(critic: Critic, obs: np.ndarray, action: np.ndarray, samples: int,
+                      reward_scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """A critic's MC-dropout mean and spread of Q for (obs, u) pairs, in reward units (the
+    critic learns reward x reward_scale)."""
+    mean, std = mc_dropout_q(critic, torch.as_tensor(obs, dtype=torch.float32),
+                             torch.as_tensor(action, dtype=torch.float32), samples)
+    return mean.numpy() / reward_scale, std.numpy() / reward_scale
+
+
 @torch.no_grad()
 def polyak_update(online: list[torch.Tensor], target: list[torch.Tensor], tau: float) -> None:
     """target <- tau * online + (1 - tau) * target, for every parameter (one fused op)."""
@@ -227,18 +246,11 @@ class DDPG:
 
     def _clipped(self, grads: list[torch.Tensor]) -> list[torch.Tensor]:
         """The gradients scaled to norm grad_clip at most (if set)."""
-        if self.grad_clip:
-            norm = torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))
-            scale = min(1.0, self.grad_clip / (float(norm) + 1e-6))
-            if scale < 1.0:
-                torch._foreach_mul_(grads, scale)
-        return grads
+        return clip_norm_(grads, self.grad_clip)
 
     def q_estimate(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MC-dropout mean and spread of Q (in reward units) for (obs, u) pairs."""
-        mean, std = mc_dropout_q(self.critic, torch.as_tensor(obs, dtype=torch.float32),
-                                 torch.as_tensor(action, dtype=torch.float32), self.mc_samples)
-        return mean.numpy() / self.reward_scale, std.numpy() / self.reward_scale
+        return q_in_reward_units(self.critic, obs, action, self.mc_samples, self.reward_scale)
 
     def state_dict(self) -> dict[str, Any]:
         extra = {}

@@ -32,8 +32,8 @@ import numpy as np
 import torch
 
 from hev_rl.agent.adam import Adam, flatten_parameters_
-from hev_rl.agent.ddpg import polyak_update
-from hev_rl.agent.networks import Critic, GaussianActor, mc_dropout_q
+from hev_rl.agent.ddpg import clip_norm_, polyak_update, q_in_reward_units
+from hev_rl.agent.networks import Critic, GaussianActor
 from hev_rl.agent.nstep import NStepReturns
 from hev_rl.agent.replay import Batch
 from hev_rl.agent.settings import DDPGSettings
@@ -167,19 +167,11 @@ class SAC:
                 "entropy": float(-log_prob.detach().mean())}
 
     def _gradients(self, loss: torch.Tensor, params: list[torch.Tensor]) -> list[torch.Tensor]:
-        grads = list(torch.autograd.grad(loss, params))
-        if self.grad_clip:
-            norm = torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))
-            scale = min(1.0, self.grad_clip / (float(norm) + 1e-6))
-            if scale < 1.0:
-                torch._foreach_mul_(grads, scale)
-        return grads
+        return clip_norm_(list(torch.autograd.grad(loss, params)), self.grad_clip)
 
     def q_estimate(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MC-dropout mean and spread of the first critic's Q (reward units)."""
-        mean, std = mc_dropout_q(self.critic, torch.as_tensor(obs, dtype=torch.float32),
-                                 torch.as_tensor(action, dtype=torch.float32), self.mc_samples)
-        return mean.numpy() / self.reward_scale, std.numpy() / self.reward_scale
+        return q_in_reward_units(self.critic, obs, action, self.mc_samples, self.reward_scale)
 
     def state_dict(self) -> dict[str, Any]:
         return {"actor": self.actor.state_dict(),
