@@ -378,7 +378,7 @@ def test_where_no_setting_holds_the_soc_tolerance_it_is_widened_and_fuel_decides
 def test_configs_stepped_together_are_each_config_stepped_alone():
     """run_greedy prices each config's runs with its own reward (its s0, k, kinetic share):
     three configs in one batch, one of them with no runs (a grid extended for the others only),
-    give each config's traces as it gives them run alone, to the bit."""
+    give each config's traces as it gives them run alone."""
     veh, cyc = resolve_vehicle("prius"), _head(300)
     env, reward = _cs_reward()
     cfgs = [reward, _with(reward, soc_feedback=5.0, soc_ref_kinetic=0.6),
@@ -388,6 +388,7 @@ def test_configs_stepped_together_are_each_config_stepped_alone():
     together = run_greedy(veh, cyc, env, cfgs, offsets, candidates)
     alone = [run_greedy(veh, cyc, env, [c], [o], candidates)
              for c, o in zip(cfgs, offsets, strict=True) if o.size]
-    np.testing.assert_array_equal(together, np.concatenate(alone))
+    # equal on this machine to the bit; a tolerance far below any slicing error, for other CPUs
+    np.testing.assert_allclose(together, np.concatenate(alone), rtol=1e-12, atol=1e-12)
     # the configs differ where it counts: the last one's s0 moves its SOC
     assert np.abs(alone[0][0, -1, P.SOC] - alone[1][1, -1, P.SOC]) > 1e-4
