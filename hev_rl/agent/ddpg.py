@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -35,6 +35,41 @@ from hev_rl.agent.nstep import NStepReturns
 from hev_rl.agent.replay import Batch
 from hev_rl.agent.settings import DDPGSettings
 from hev_rl.agent.subnormals import flushed_subnormals
+
+
+class BatchTensors(NamedTuple):
+    """A replay batch as the update's tensors, the reward scaled to the critic's units."""
+    obs: torch.Tensor
+    action: torch.Tensor
+    reward: torch.Tensor
+    next_obs: torch.Tensor
+    not_done: torch.Tensor
+    weight: torch.Tensor
+    discount: torch.Tensor | float  # gamma^m of an m-step return (gamma where not stored)
+
+
+def batch_tensors(batch: Batch, reward_scale: float, gamma: float) -> BatchTensors:
+    return BatchTensors(
+        torch.as_tensor(batch.obs), torch.as_tensor(batch.action),
+        torch.as_tensor(batch.reward) * reward_scale, torch.as_tensor(batch.next_obs),
+        1.0 - torch.as_tensor(batch.terminated), torch.as_tensor(batch.weight),
+        gamma if batch.discount is None else torch.as_tensor(batch.discount))
+
+
+def weighted_critic_loss(critics: list[Critic], obs: torch.Tensor, action: torch.Tensor,
+                         target_q: torch.Tensor, weight: torch.Tensor
+                         ) -> tuple[torch.Tensor, torch.Tensor]:
+    """(the first critic's TD error, which the priorities follow; the importance-weighted
+    mean square error summed over the critics), each critic under its MC-dropout noise."""
+    td_error = None
+    critic_loss = 0.0
+    for critic in critics:
+        critic.set_dropout(True)  # the critic learns under its MC-dropout noise
+        error = target_q - critic(obs, action)
+        critic_loss = critic_loss + (weight * error.pow(2)).mean()
+        if td_error is None:
+            td_error = error
+    return td_error, critic_loss
 
 
 def clip_norm_(grads: list[torch.Tensor], max_norm: float | None) -> list[torch.Tensor]:
@@ -153,14 +188,8 @@ class DDPG:
             return self._update(batch)
 
     def _update(self, batch: Batch) -> dict[str, Any]:
-        obs = torch.as_tensor(batch.obs)
-        action = torch.as_tensor(batch.action)
-        reward = torch.as_tensor(batch.reward) * self.reward_scale
-        next_obs = torch.as_tensor(batch.next_obs)
-        not_done = 1.0 - torch.as_tensor(batch.terminated)
-        weight = torch.as_tensor(batch.weight)
-        # gamma^m of an m-step return (agent.n_step; m = 1: gamma), stored with the transition
-        discount = self.gamma if batch.discount is None else torch.as_tensor(batch.discount)
+        obs, action, reward, next_obs, not_done, weight, discount = batch_tensors(
+            batch, self.reward_scale, self.gamma)
 
         if self.gamma == 0.0:
             # A one-step critic (experiment=cs) bootstraps nothing: skipping the target networks'
@@ -179,14 +208,7 @@ class DDPG:
             self.updates += 1
             return {"td_error": td_error.numpy(), "critic_loss": float(critic_loss),
                     "actor_loss": float(actor_loss)}
-        td_error = None
-        critic_loss = 0.0
-        for critic in self.critics:
-            critic.set_dropout(True)  # the critic learns under its MC-dropout noise
-            error = target_q - critic(obs, action)
-            critic_loss = critic_loss + (weight * error.pow(2)).mean()
-            if td_error is None:  # priorities follow the first critic
-                td_error = error
+        td_error, critic_loss = weighted_critic_loss(self.critics, obs, action, target_q, weight)
         self.critic_opt.step(self._gradients(critic_loss, self._critic_params))
 
         # The actor climbs the critic's mean estimate (dropout off). autograd.grad asks for the

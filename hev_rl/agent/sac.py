@@ -32,7 +32,13 @@ import numpy as np
 import torch
 
 from hev_rl.agent.adam import Adam, flatten_parameters_
-from hev_rl.agent.ddpg import clip_norm_, polyak_update, q_in_reward_units
+from hev_rl.agent.ddpg import (
+    batch_tensors,
+    clip_norm_,
+    polyak_update,
+    q_in_reward_units,
+    weighted_critic_loss,
+)
 from hev_rl.agent.networks import Critic, GaussianActor
 from hev_rl.agent.nstep import NStepReturns
 from hev_rl.agent.replay import Batch
@@ -113,13 +119,8 @@ class SAC:
             return self._update(batch)
 
     def _update(self, batch: Batch) -> dict[str, Any]:
-        obs = torch.as_tensor(batch.obs)
-        action = torch.as_tensor(batch.action)
-        reward = torch.as_tensor(batch.reward) * self.reward_scale
-        next_obs = torch.as_tensor(batch.next_obs)
-        not_done = 1.0 - torch.as_tensor(batch.terminated)
-        weight = torch.as_tensor(batch.weight)
-        discount = self.gamma if batch.discount is None else torch.as_tensor(batch.discount)
+        obs, action, reward, next_obs, not_done, weight, discount = batch_tensors(
+            batch, self.reward_scale, self.gamma)
         alpha = self.log_alpha.detach().exp()
 
         if self.gamma == 0.0:
@@ -132,14 +133,7 @@ class SAC:
                     next_q = torch.minimum(next_q, target(next_obs, next_u))
                 target_q = reward + discount * not_done * (next_q - alpha * next_log_prob)
 
-        td_error = None
-        critic_loss = 0.0
-        for critic in self.critics:
-            critic.set_dropout(True)  # the critics learn under their MC-dropout noise
-            error = target_q - critic(obs, action)
-            critic_loss = critic_loss + (weight * error.pow(2)).mean()
-            if td_error is None:  # priorities follow the first critic
-                td_error = error
+        td_error, critic_loss = weighted_critic_loss(self.critics, obs, action, target_q, weight)
         self.critic_opt.step(self._gradients(critic_loss, self._critic_params))
 
         # The actor: reparameterised draws against the critics' mean estimate (dropout off).
