@@ -30,9 +30,12 @@ grid:
   soc_band_margin: 0.02
   # The backward pass relaxes the engine's and motor's ramps (a lower bound). Where the forward
   # run then costs more than refine_gap above that estimate (long trips: every engine start
-  # ramps), another backward pass takes the forward run's own engine and motor power as the
-  # state the grid does not carry, and a forward pass follows; at most backward_passes in all.
-  backward_passes: 2
+  # ramps), refining passes follow: a backward pass taking the last forward run's engine and
+  # motor power as the state the grid does not carry, and a forward pass on it. They go on
+  # while each run is the cheapest yet, at most backward_passes in all, and the cheapest run
+  # is kept (scripts/dp_passes.py, scripts/results/dp_passes.txt: on WLTP-C3, the training
+  # cycle, ten vehicles with starts free and at 30 kJ).
+  backward_passes: 4
   refine_gap: 0.002
 
 # A start's fuel-equivalent cost, kJ, charged to DP and ECMS per engine start (0: starts free,

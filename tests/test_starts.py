@@ -138,6 +138,42 @@ def replace_prices(problem):
     return replace(problem, soc_prices=nominal_soc_prices(problem.vehicle))
 
 
+def test_the_dp_refines_while_its_runs_get_cheaper_and_keeps_the_cheapest():
+    """Refining passes fix the ramps where the last run had them, so their runs need not get
+    cheaper in turn: on this crop the second pass's run is the cheapest and the third's dearer.
+    The DP stops there, keeps the second, and its actions, re-simulated, cost what that pass's
+    forward run did. Refining also stops once the cheapest run is within refine_gap of the
+    relaxed pass's estimate (the lower bound)."""
+    from dataclasses import replace
+
+    from hev_rl.optimal.dp import solve_dp
+    from hev_rl.sim.drive import nominal_soc_prices
+
+    veh, udds = resolve_vehicle("prius"), resolve_cycle("udds")
+    crop = Cycle("udds_700", udds.time_s[:700], udds.speed_mps[:700], udds.grade[:700])
+    settings = optimal_settings(load_shifting=True, soc_points=800, action_points=21,
+                                backward_passes=5, refine_gap=0.0)
+    problem = make_problem(veh, crop, "cs", settings)
+    problem = replace(problem, soc_prices=nominal_soc_prices(veh))
+    dp = solve_dp(problem)
+    costs = dp.pass_forward_kj
+    assert dp.backward_passes == len(costs) == 3
+    assert costs[1] < costs[0] and costs[2] > costs[1]
+    assert dp.kept_pass == 2 and dp.forward_cost_kj == costs[1]
+    assert dp.bound_kj < min(costs)
+    assert solve(problem, "dp").cost_kwh * 3600 == pytest.approx(costs[1], rel=1e-9)
+    one = solve_dp(replace(problem, settings=replace(settings, backward_passes=1)))
+    assert one.pass_forward_kj == costs[:1] and one.forward_cost_kj == costs[0]
+
+    def passes(refine_gap: float) -> tuple[float, ...]:
+        return solve_dp(replace(problem, settings=replace(settings, refine_gap=refine_gap))
+                        ).pass_forward_kj
+
+    gap_first, gap_best = costs[0] / dp.bound_kj - 1, costs[1] / dp.bound_kj - 1
+    assert passes(1.01 * gap_first) == costs[:1]
+    assert passes(0.5 * (gap_first + gap_best)) == costs[:2]
+
+
 def test_a_dearer_start_makes_the_dp_start_less_and_its_optimum_is_the_scored_metric():
     from hev_rl.sim.cycle import crop_cycle
 

@@ -12,9 +12,9 @@ loosens limits, so the DP's estimate is a lower bound on the cost (up to interpo
 The forward pass then drives the loop itself from the actual state, each step taking the action
 of least step cost + cost-to-go, so every ramp limit applies and the figures reported are
 simulated: an achievable cost. The optimum on the action grid lies between the two; on the
-paper's vehicles and cycles they are within 0.4 % (`scripts/check_optimal.py`). Backward passes
-that instead take the hidden state from the previous forward run (iterated) moved the forward
-result by -0.1 % to +0.05 % only, so on those the simpler bound is kept.
+paper's vehicles and cycles they are within 0.4 % (`scripts/check_optimal.py`). Where they are
+further apart than `grid.refine_gap`, refining backward passes take the hidden state from the
+last forward run instead, and the cheapest forward run of all the passes is kept (below).
 
 Long trips (`cycle.repeat`, `cycle=trip`) from full. Two things the relaxation hides show there
 (Prius, 4 x WLTP-C3, measured before either fix: 0.16 m/s behind where the rule is on the trace,
@@ -25,9 +25,13 @@ estimate 18.98 kWh against 19.07 simulated, plus 5.3 kWh of miss penalty: "+28.5
     charges a candidate the miss that full engine would still suffer over the next steps, and
     the engine starts a step earlier: on the trace (no miss), +0.004 % energy;
   * blended discharge starts the engine hundreds of times, and every start ramps, which the
-    relaxed estimate does not pay: 0.50 % below the forward run. One refining backward pass on
-    the forward run's own hidden state (`grid.backward_passes`, only where the gap exceeds
-    `grid.refine_gap`) brings the estimate to 0.02 % of the simulated run.
+    relaxed estimate does not pay: 0.50 % below the forward run. A refining backward pass on
+    the forward run's own hidden state (`grid.backward_passes`, only where the run is more than
+    `grid.refine_gap` above the relaxed estimate) brings its estimate to 0.02 % of its own run,
+    but that run cost 0.01 % more than the first (measured when the DP kept its last pass).
+    Refined runs need not get cheaper (a run that starts the engine elsewhere meets ramps
+    priced where they were not), so the DP refines while they do and keeps the cheapest
+    (`_solve_on_grid`, `scripts/results/dp_passes.txt`).
 Neither is grid resolution: with instant ramps the same grid's estimate is within 0.01 % of its
 forward run over the whole trip.
 
@@ -71,7 +75,8 @@ STATED_ERROR = 0.001
 # the 50 cells of scripts/bench_cs.py (scripts/results/dp_accuracy_starts.txt: at most 0.272 %
 # lower, C-MAX HEV NEDC), rounded up. With free starts, on the ten cells of bench_cs that held
 # 20 of the 26 strategies below DP (five vehicles, UDDS and US06; scripts/results/
-# dp_accuracy_free_starts.txt): at most 0.116 % lower, so the same bound is stated.
+# dp_accuracy_free_starts.txt): at most 0.116 % lower, so the same bound is stated. Both measured
+# while DP kept its last refining pass, not its cheapest; not measured again since.
 STATED_ERROR_STARTS = 0.003
 
 
@@ -91,9 +96,12 @@ class DpSolution:
     cost_to_go_kj: np.ndarray  # (T, n_soc) over problem.soc_grid
     estimate_kj: float        # the DP's own cost estimate from the start (step costs + terminal)
     forward_cost_kj: float    # the same cost, summed over the forward pass
-    backward_passes: int = 1  # 1: the relaxed pass only; 2: and one refining pass
+    backward_passes: int = 1  # passes made: 1, the relaxed pass only; then refining passes
     problem: Problem | None = None  # what was solved (CS: with the end SOC's prices it used)
     solves: int = 1           # CS: solves made to settle the end SOC's prices
+    kept_pass: int = 1        # the pass whose forward run is kept (the cheapest, 1-based)
+    pass_forward_kj: tuple[float, ...] = ()  # each pass's forward cost, in order
+    bound_kj: float | None = None  # the relaxed pass's estimate: a lower bound, to grid error
 
 
 def relaxed_hidden_rows(problem: Problem) -> np.ndarray:
@@ -221,25 +229,37 @@ def _simulated(problem: Problem, actions: np.ndarray) -> np.ndarray:
 
 def _solve_on_grid(problem: Problem, on_pass: Callable[[int], Any] | None = None
                    ) -> DpSolution:
-    """Backward, forward; then, while the forward cost is more than `grid.refine_gap` above
-    the estimate (and `grid.backward_passes` allow), another backward pass whose hidden state is
-    the last forward run's own (its engine and motor power, so their ramps bind as they did
-    there), and a forward pass on it. The last pass is kept: its estimate is that of the
-    hidden state the loop actually had, so it predicts the re-simulation (Prius, 4 x WLTP-C3:
-    the relaxed estimate is 0.50 % below the forward run, the refined one 0.02 %, and the
-    refined forward run costs 0.01 % more than the first)."""
+    """Backward (relaxed), forward; then, where the forward run costs more than
+    `grid.refine_gap` above the relaxed estimate (a lower bound), refining passes: a backward
+    pass whose hidden state is the last forward run's own (its engine and motor power, so their
+    ramps bind as they did there), and a forward pass on it. They go on while each one's run is
+    cheaper than every run before it, up to `grid.backward_passes` in all, and the cheapest run
+    is kept, with its own estimate (that of the hidden state it was solved on).
+
+    Why refine: Prius, 4 x WLTP-C3, the relaxed estimate is 0.50 % below the forward run, the
+    refined one 0.02 %. Why keep the cheapest and stop at the first pass that is not: each
+    refinement fixes the ramps where the last run had them, so a run that starts the engine
+    elsewhere meets ramps priced where they were not, and the sequence need not improve in
+    turn (C-MAX HEV, UDDS, free starts: 3.9280, 3.9104, 3.9070, 3.9021, then 3.9050 kWh;
+    Volt, WLTP-C3, 30 kJ: the first pass the cheapest; scripts/results/dp_passes.txt)."""
     tick = on_pass or (lambda n: None)
     cost_to_go = backward(problem)
     tick(1)
-    estimate_kj = start_estimate_kj(problem, cost_to_go)
+    bound_kj = estimate_kj = start_estimate_kj(problem, cost_to_go)
     traces, actions, forward_kj = forward(problem, cost_to_go)
-    passes = 1
-    while passes < problem.settings.backward_passes:
-        if abs(forward_kj - estimate_kj) <= abs(estimate_kj) * problem.settings.refine_gap:
-            break
+    costs = [forward_kj]
+    kept = (actions, cost_to_go, estimate_kj, forward_kj, 1)
+    improved = True
+    while (improved and len(costs) < problem.settings.backward_passes
+           and min(costs) - bound_kj > abs(bound_kj) * problem.settings.refine_gap):
         cost_to_go = backward(problem, hidden=traces)
         tick(1)
         estimate_kj = start_estimate_kj(problem, cost_to_go)
         traces, actions, forward_kj = forward(problem, cost_to_go)
-        passes += 1
-    return DpSolution(actions, cost_to_go, estimate_kj, forward_kj, passes, problem)
+        improved = forward_kj < min(costs)
+        costs.append(forward_kj)
+        if improved:
+            kept = (actions, cost_to_go, estimate_kj, forward_kj, len(costs))
+    actions, cost_to_go, estimate_kj, forward_kj, kept_pass = kept
+    return DpSolution(actions, cost_to_go, estimate_kj, forward_kj, len(costs), problem,
+                      kept_pass=kept_pass, pass_forward_kj=tuple(costs), bound_kj=bound_kj)
