@@ -149,7 +149,10 @@ def optimal(overrides: list[str] | None = OVERRIDES,
     typer.echo(metrics_table(result))
     if result.estimate_kwh is not None:
         gap = "" if result.estimate_gap is None else f" ({100 * result.estimate_gap:+.3f} %)"
-        typer.echo(f"DP estimate {result.estimate_kwh:.4f} kWh; simulated "
+        passes = ("" if not result.backward_passes or result.backward_passes == 1 else
+                  f" (pass {result.kept_pass} of {result.backward_passes} kept, the cheapest; "
+                  f"the relaxed first pass's bound {result.bound_kwh:.4f} kWh)")
+        typer.echo(f"DP estimate {result.estimate_kwh:.4f} kWh{passes}; simulated "
                    f"{result.objective_kwh + result.penalty_kwh:.4f} kWh{gap}; solved in "
                    f"{result.solve_s:.1f} s")
     if result.aecms is not None:

@@ -161,7 +161,10 @@ def test_the_dp_refines_while_its_runs_get_cheaper_and_keeps_the_cheapest():
     assert costs[1] < costs[0] and costs[2] > costs[1]
     assert dp.kept_pass == 2 and dp.forward_cost_kj == costs[1]
     assert dp.bound_kj < min(costs)
-    assert solve(problem, "dp").cost_kwh * 3600 == pytest.approx(costs[1], rel=1e-9)
+    result = solve(problem, "dp")
+    assert result.cost_kwh * 3600 == pytest.approx(costs[1], rel=1e-9)
+    assert result.summary()["dp_kept_pass"] == 2 and result.backward_passes == 3
+    assert result.summary()["dp_bound_kwh"] * 3600 == pytest.approx(dp.bound_kj, rel=1e-12)
     one = solve_dp(replace(problem, settings=replace(settings, backward_passes=1)))
     assert one.pass_forward_kj == costs[:1] and one.forward_cost_kj == costs[0]
 

@@ -43,13 +43,15 @@ class OptimalResult(Result):
     cost_kwh: float = 0.0            # the method's own cost of the simulated run (DP: fuel +
                                      # the end SOC at the prices solved with + penalties)
     soc_prices: tuple[float, float] | None = None  # DP, CS: kJ per SOC gained / lost it used
-    estimate_kwh: float | None = None  # DP: cost-to-go at the start (lower bound, to grid error)
+    estimate_kwh: float | None = None  # DP: the kept pass's cost-to-go at the start
     equivalence_factor: float | None = None  # ECMS: s; A-ECMS: s0
     ecms_on_target: bool | None = None  # ECMS: the SOC it aimed at is within cs_soc_tol
     aecms: dict[str, Any] | None = None  # A-ECMS: its calibration (hev_rl.controllers.aecms)
     soc_band: tuple[float, float] = (0.0, 0.0)  # DP grid range
     cs_soc_tol: float = 0.0          # the charge-sustaining tolerance solved for
     backward_passes: int | None = None  # DP: backward passes made (grid.backward_passes)
+    kept_pass: int | None = None     # DP: the pass whose run is kept (its cheapest)
+    bound_kwh: float | None = None   # DP: the relaxed pass's estimate (a lower bound)
     solve_s: float = 0.0             # wall time of the solve
 
     @property
@@ -77,7 +79,8 @@ class OptimalResult(Result):
                  "penalty_kwh": self.penalty_kwh}
         if self.estimate_kwh is not None:
             extra |= {"dp_estimate_kwh": self.estimate_kwh, "dp_estimate_gap": self.estimate_gap,
-                      "dp_soc_band": list(self.soc_band), "dp_backward_passes": self.backward_passes}
+                      "dp_soc_band": list(self.soc_band), "dp_backward_passes": self.backward_passes,
+                      "dp_kept_pass": self.kept_pass, "dp_bound_kwh": self.bound_kwh}
         if self.equivalence_factor is not None and self.aecms is None:
             extra |= {"ecms_equivalence_factor": self.equivalence_factor,
                       "ecms_on_target": self.ecms_on_target}
@@ -121,14 +124,15 @@ def solve(problem: Problem, method: str) -> OptimalResult:
 
     check_solver(method)
     start = time.perf_counter()
-    estimate_kwh = s = on_target = passes = None
+    estimate_kwh = s = on_target = passes = kept = bound_kwh = None
     solved = problem
     unit = " backward pass" if method == "dp" else " pass"
     with progress_bar(None, f"{method} on {problem.cycle.name}", unit=unit, leave=False) as bar:
         if method == "dp":
             dp = solve_dp(problem, bar.update)
             actions, estimate_kwh = dp.actions, dp.estimate_kj / 3600.0
-            passes, solved = dp.backward_passes, dp.problem
+            passes, kept, solved = dp.backward_passes, dp.kept_pass, dp.problem
+            bound_kwh = dp.bound_kj / 3600.0
         else:
             ecms = solve_ecms(problem, bar.update)
             actions, s, on_target = ecms.actions, ecms.equivalence_factor, ecms.balanced
@@ -136,7 +140,7 @@ def solve(problem: Problem, method: str) -> OptimalResult:
     traces = drive_cycle(problem.vehicle, problem.cycle, problem.init_soc, problem.mode, actions)
     return result_of(problem, solved, method, traces, actions, solve_s,
                      estimate_kwh=estimate_kwh, equivalence_factor=s, ecms_on_target=on_target,
-                     backward_passes=passes)
+                     backward_passes=passes, kept_pass=kept, bound_kwh=bound_kwh)
 
 
 def result_of(problem: Problem, solved: Problem, method: str, traces: np.ndarray,
