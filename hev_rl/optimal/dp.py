@@ -75,8 +75,8 @@ STATED_ERROR = 0.001
 # the 50 cells of scripts/bench_cs.py (scripts/results/dp_accuracy_starts.txt: at most 0.272 %
 # lower, C-MAX HEV NEDC), rounded up. With free starts, on the ten cells of bench_cs that held
 # 20 of the 26 strategies below DP (five vehicles, UDDS and US06; scripts/results/
-# dp_accuracy_free_starts.txt): at most 0.116 % lower, so the same bound is stated. Both measured
-# while DP kept its last refining pass, not its cheapest; not measured again since.
+# dp_accuracy_free_starts.txt): at most 0.146 % lower, so the same bound is stated. The 50 cells were
+# measured while DP kept its last refining pass, not its cheapest; the ten, again since.
 STATED_ERROR_STARTS = 0.003
 
 
