@@ -72,12 +72,13 @@ PRICE_SOLVES = 3
 STATED_ERROR = 0.001
 # With load-point shifting and a start's price (30 kJ), the problem as hybrids pose it (DP over
 # SOC and the engine's state): the most a 4 x finer SOC and action grid moved the scored fuel on
-# the 50 cells of scripts/bench_cs.py (scripts/results/dp_accuracy_starts.txt: at most 0.272 %
-# lower, C-MAX HEV NEDC), rounded up. With free starts, on the ten cells of bench_cs that held
-# 20 of the 26 strategies below DP (five vehicles, UDDS and US06; scripts/results/
-# dp_accuracy_free_starts.txt): at most 0.146 % lower, so the same bound is stated. The 50 cells were
-# measured while DP kept its last refining pass, not its cheapest; the ten, again since.
-STATED_ERROR_STARTS = 0.003
+# the 50 cells of scripts/bench_cs.py (scripts/results/dp_accuracy_starts.txt, on the DP that
+# keeps its cheapest refining pass: at most 0.357 % lower, Prius Two US06, where no reference
+# holds the trace; off US06 at most 0.273 %, C-MAX HEV NEDC), rounded up. With free starts, on
+# the ten cells of bench_cs that held 20 of the 26 strategies below DP (five vehicles, UDDS and
+# US06; scripts/results/dp_accuracy_free_starts.txt): at most 0.146 % lower, so the same bound
+# is stated.
+STATED_ERROR_STARTS = 0.004
 
 
 def stated_error(load_shifting: bool, start_cost_kj: float) -> float | None:
