@@ -5,8 +5,8 @@
 
 For each (vehicle, cycle, start price), from the charge-sustaining start, on the problem
 experiment=cs poses (load-point shifting), the DP with up to --passes backward passes
-(grid.refine_gap as conf/optimal.yaml has it: a run whose forward cost comes within it of its
-estimate stops the refining). Each refining pass takes the last forward run's engine and motor
+(grid.refine_gap as conf/optimal.yaml has it: a run within it above the relaxed pass's
+estimate is not refined). Each refining pass takes the last forward run's engine and motor
 power as the state the grid does not carry, and refining goes on while each pass's run is the
 cheapest yet (hev_rl/optimal/dp.py). Printed per cell: the relaxed pass's estimate (the lower
 bound), the forward run's cost after each pass, kWh, in the DP's own terms (fuel + starts at
