@@ -13,3 +13,13 @@ experiment_name: cs_engine
 env:
   policy: aecms_engine
   residual_engine_kj: 10.0
+
+train:
+  # Chosen on validation data (the 8 validation days, Prius Prime and Yaris, seeds 0-2, RL
+  # minus A-ECMS calibrated on WLTP-C3, points of DP): 10 episodes -0.018 [-0.164, +0.117],
+  # 30 +0.160 [+0.058, +0.272], 50 -0.004 [-0.100, +0.087]; experiment=cs_real (which
+  # inherits it) against its own A-ECMS: 10 +0.207, 30 +0.292 [+0.189, +0.400]. Neither the
+  # cycle generator nor keeping the episode that scored best on WLTP-C3 helped
+  # (scripts/study_cs_generator.py, scripts/results/study_cs_generator.txt). The benchmark
+  # (scripts/results/bench_cs_engine.txt) then measured a training at 124-158 s of CPU.
+  episodes: 30

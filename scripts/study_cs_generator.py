@@ -1,0 +1,127 @@
+"""Does the paper's cycle generator, or keeping the episode that scored best on WLTP-C3, make the
+engine-timing agent (experiment=cs_engine) carry beyond WLTP-C3? A validation study for issue
+37, on validation data only.
+
+    python scripts/study_cs_generator.py [--vehicles prius,yaris] [--seeds 0,1,2]
+        [--refs outputs/bench/real_val] [--out outputs/study/cs_generator] [--jobs 2]
+        [--episodes 10] [--variants base,generator]
+
+Trains experiment=cs_engine on WLTP-C3 for each (vehicle, seed), as it is (`base`) and with the
+generator (`generator`: the cycle_generator ablation's settings, each episode WLTP-C3 joined
+with itself in random order, cropped to at least half, 0.5 m/s of smoothed speed noise), with
+a checkpoint after every episode. Each is scored twice on the 8 validation days of
+conf/real_split.yaml (data no setting of the WLTP-C3 bench was chosen on besides SAC's check,
+docs/hybrids.md): its final actor, and the actor of the episode whose evaluation on WLTP-C3
+(metrics.csv, the training cycle) had the least scored fuel (`_best`). The references (DP,
+A-ECMS calibrated on WLTP-C3) come from a `scripts/bench_real.py --days validation` run's
+--out (--refs). Prints the mean share of DP of each, and the paired bootstrap of each against
+A-ECMS and against base.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pandas as pd
+from _bench import train_timed, worker_pool
+from bench_cs import FUEL, metrics_of, paired_bootstrap, problem_of
+
+VARIANTS = {
+    "base": [],
+    "generator": ["train.cycle_augment.enabled=true", "train.cycle_augment.concat=[wltp_c3]",
+                  "train.cycle_augment.crop_min_fraction=0.5",
+                  "train.cycle_augment.speed_noise_std_mps=0.5",
+                  "train.cycle_augment.noise_smoothing_s=5"],
+}
+
+
+def best_checkpoint(run_dir: Path) -> str:
+    """The checkpoint of the episode whose evaluation on the training cycle had the least scored
+    fuel (the last of equals)."""
+    metrics = pd.read_csv(run_dir / "metrics.csv")
+    fuel = metrics.scored_fuel_kwh.to_numpy()
+    episode = int(metrics.episode.iloc[len(fuel) - 1 - fuel[::-1].argmin()])
+    return "final.pt" if episode == int(metrics.episode.iloc[-1]) else f"episode_{episode}.pt"
+
+
+def _trained_and_scored(variant: str, vehicle: str, seed: int, out: Path, days: list[str],
+                        start_cost_kj: float, episodes: int) -> list[dict]:
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from hev_rl.controllers.policy import evaluate_policy
+    from hev_rl.resolve import resolve_cycle
+    from hev_rl.transfer import open_run
+
+    every = "[" + ",".join(str(e) for e in range(1, episodes)) + "]"
+    row = train_timed("cs_engine", vehicle, seed, out / variant, [
+        *VARIANTS[variant], f"train.episodes={episodes}", f"train.checkpoint_episodes={every}"])
+    run = open_run(Path(row["run_dir"]))
+    best = best_checkpoint(run.run_dir)
+    rows = []
+    for label, checkpoint in ((variant, "final.pt"), (f"{variant}_best", best)):
+        policy = run.policy(checkpoint)
+        for day in days:
+            res = evaluate_policy(policy, run.setup.on(resolve_cycle(day))).result
+            rows.append({"vehicle": vehicle, "seed": seed, "cycle": day, "strategy": label,
+                         "checkpoint": checkpoint, "wall_s": row["wall_s"],
+                         "cpu_s": row["cpu_s"], **metrics_of(res, start_cost_kj)})
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--vehicles", default="prius,yaris")
+    parser.add_argument("--seeds", default="0,1,2")
+    parser.add_argument("--refs", default="outputs/bench/real_val",
+                        help="a bench_real.py --days validation --out")
+    parser.add_argument("--out", default="outputs/study/cs_generator")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--episodes", type=int, default=10, help="cs_engine's train.episodes: 10")
+    parser.add_argument("--variants", default=",".join(VARIANTS))
+    args = parser.parse_args()
+    from hev_rl.sim.real import split_days
+
+    days = split_days("validation")
+    vehicles, seeds = args.vehicles.split(","), [int(s) for s in args.seeds.split(",")]
+    out = Path(args.out)
+    with worker_pool(args.jobs) as pool:
+        futures = [pool.submit(_trained_and_scored, variant, v, s, out, days,
+                               problem_of("cs_engine", v, [])["start_cost_kj"], args.episodes)
+                   for s in seeds for v in vehicles for variant in args.variants.split(",")]
+        cells = pd.DataFrame([r for f in futures for r in f.result()])
+    cells.to_csv(out / "cells.csv", index=False)
+    refs = pd.read_csv(Path(args.refs) / "refs.csv")
+    dp = refs[refs.strategy == "dp"].set_index(["vehicle", "cycle"])[FUEL].rename("dp_fuel")
+    aecms = refs[refs.strategy == "aecms_wltp"].merge(cells[["vehicle", "seed"]].drop_duplicates(),
+                                                      on="vehicle")
+    both = pd.concat([cells, aecms], ignore_index=True).join(dp, on=["vehicle", "cycle"])
+    both["share_of_dp_pct"] = 100 * both.dp_fuel / both[FUEL]
+    wide = both.pivot_table(index=["vehicle", "seed", "cycle"], columns="strategy",
+                            values="share_of_dp_pct")
+    print(f"share of DP's scored fuel, %, on the {len(days)} validation days, mean over seeds:")
+    with pd.option_context("display.float_format", "{:.2f}".format, "display.width", 200):
+        print(wide.groupby("vehicle").mean().to_string())
+    print("mean " + "  ".join(f"{c} {wide[c].mean():.3f}" for c in wide.columns))
+    for a in [c for c in wide.columns if c != "aecms_wltp"]:
+        for b in ("aecms_wltp", "base"):
+            if a == b or b not in wide:
+                continue
+            diff = (wide[a] - wide[b]).to_numpy()
+            low, high = paired_bootstrap(diff)
+            print(f"{a} - {b}: {diff.mean():+.3f} [{low:+.3f}, {high:+.3f}] over {len(diff)} "
+                  f"cells, above in {int((diff > 0).sum())}")
+    soc = (both.final_soc - both.init_soc).abs() > 0.02
+    print("|end SOC - start| > 0.02: " + ", ".join(
+        f"{s} {int(soc[both.strategy == s].sum())}/{int((both.strategy == s).sum())}"
+        for s in wide.columns))
+    kept = cells.drop_duplicates(["vehicle", "seed", "strategy"])
+    print("checkpoints kept: " + ", ".join(
+        f"{r.strategy} {r.vehicle} s{r.seed} {r.checkpoint}" for r in kept.itertuples()
+        if r.strategy.endswith("_best")))
+    print(f"training CPU s: {kept.groupby(kept.strategy.str.replace('_best', '')).cpu_s.mean().round(1).to_dict()}")
+
+
+if __name__ == "__main__":
+    main()
