@@ -93,16 +93,17 @@ def trained_earlier(vehicle: str, seed: int, out: Path) -> dict:
     return _row(vehicle, seed, run_dir, wall_s, float("nan"))
 
 
-def evaluate_final(train_row: dict, cycles: list[str], metrics) -> list[dict]:
-    """The run's final actor, deterministically on each cycle from the run's own start: one
-    row per cycle, `metrics(result)` giving its figures."""
+def evaluate_final(train_row: dict, cycles: list[str], metrics,
+                   checkpoint: str = "final.pt") -> list[dict]:
+    """The run's final actor (or another of its `checkpoint`s), deterministically on each cycle
+    from the run's own start: one row per cycle, `metrics(result)` giving its figures."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from hev_rl.controllers.policy import evaluate_policy
     from hev_rl.resolve import resolve_cycle
     from hev_rl.transfer import open_run
 
     run = open_run(Path(train_row["run_dir"]))
-    policy = run.policy("final.pt")
+    policy = run.policy(checkpoint)
     rows = []
     for name in cycles:
         res = evaluate_policy(policy, run.setup.on(resolve_cycle(name))).result

@@ -24,7 +24,7 @@ import argparse
 from pathlib import Path
 
 import pandas as pd
-from _bench import train_timed, worker_pool
+from _bench import evaluate_final, train_timed, worker_pool
 from bench_cs import FUEL, metrics_of, paired_bootstrap, problem_of
 
 VARIANTS = {
@@ -47,26 +47,15 @@ def best_checkpoint(run_dir: Path) -> str:
 
 def _trained_and_scored(variant: str, vehicle: str, seed: int, out: Path, days: list[str],
                         start_cost_kj: float, episodes: int) -> list[dict]:
-    import os
-
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from hev_rl.controllers.policy import evaluate_policy
-    from hev_rl.resolve import resolve_cycle
-    from hev_rl.transfer import open_run
-
     every = "[" + ",".join(str(e) for e in range(1, episodes)) + "]"
     row = train_timed("cs_engine", vehicle, seed, out / variant, [
         *VARIANTS[variant], f"train.episodes={episodes}", f"train.checkpoint_episodes={every}"])
-    run = open_run(Path(row["run_dir"]))
-    best = best_checkpoint(run.run_dir)
     rows = []
-    for label, checkpoint in ((variant, "final.pt"), (f"{variant}_best", best)):
-        policy = run.policy(checkpoint)
-        for day in days:
-            res = evaluate_policy(policy, run.setup.on(resolve_cycle(day))).result
-            rows.append({"vehicle": vehicle, "seed": seed, "cycle": day, "strategy": label,
-                         "checkpoint": checkpoint, "wall_s": row["wall_s"],
-                         "cpu_s": row["cpu_s"], **metrics_of(res, start_cost_kj)})
+    for label, checkpoint in ((variant, "final.pt"),
+                              (f"{variant}_best", best_checkpoint(Path(row["run_dir"])))):
+        scored = evaluate_final(row, days, lambda res: metrics_of(res, start_cost_kj), checkpoint)
+        rows += [{**r, "strategy": label, "checkpoint": checkpoint, "wall_s": row["wall_s"],
+                  "cpu_s": row["cpu_s"]} for r in scored]
     return rows
 
 
@@ -78,7 +67,8 @@ def main() -> None:
                         help="a bench_real.py --days validation --out")
     parser.add_argument("--out", default="outputs/study/cs_generator")
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--episodes", type=int, default=10, help="cs_engine's train.episodes: 10")
+    parser.add_argument("--episodes", type=int, default=10,
+                        help="train.episodes (cs_engine's: 30 since this study, 10 before)")
     parser.add_argument("--variants", default=",".join(VARIANTS))
     args = parser.parse_args()
     from hev_rl.sim.real import split_days
