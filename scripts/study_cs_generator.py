@@ -71,6 +71,7 @@ def main() -> None:
                         help="train.episodes (cs_engine's: 30 since this study, 10 before)")
     parser.add_argument("--variants", default=",".join(VARIANTS))
     args = parser.parse_args()
+    from hev_rl import runs
     from hev_rl.sim.real import split_days
 
     days = split_days("validation")
@@ -81,7 +82,7 @@ def main() -> None:
                                problem_of("cs_engine", v, [])["start_cost_kj"], args.episodes)
                    for s in seeds for v in vehicles for variant in args.variants.split(",")]
         cells = pd.DataFrame([r for f in futures for r in f.result()])
-    cells.to_csv(out / "cells.csv", index=False)
+    runs.write_atomic(out / "cells.csv", cells.to_csv(index=False))  # whole or not at all
     refs = pd.read_csv(Path(args.refs) / "refs.csv")
     dp = refs[refs.strategy == "dp"].set_index(["vehicle", "cycle"])[FUEL].rename("dp_fuel")
     aecms = refs[refs.strategy == "aecms_wltp"].merge(cells[["vehicle", "seed"]].drop_duplicates(),
