@@ -83,6 +83,22 @@ def train_timed(experiment: str, vehicle: str, seed: int, out: Path,
                 time.process_time() - began_cpu)
 
 
+def kept_references(refs_path: Path, done: pd.DataFrame, references: list) -> pd.DataFrame:
+    """The earlier calls' references (`done`) with those of the `references` futures, refs_path
+    rewritten (whole or not at all) as each future ends: a benchmark cut short keeps every
+    vehicle it finished, and a later call with the same --out computes only the others. Row order
+    is the order of completion; every table is keyed by (vehicle, cycle, strategy)."""
+    from concurrent.futures import as_completed
+
+    from hev_rl import runs
+
+    refs = done
+    for future in as_completed(references):
+        refs = pd.concat([refs, pd.DataFrame(future.result())], ignore_index=True)
+        runs.write_atomic(refs_path, refs.to_csv(index=False))
+    return refs
+
+
 def trained_earlier(vehicle: str, seed: int, out: Path) -> dict:
     """The same row for a run trained by an earlier call (--evaluate-only): its wall time as the
     run recorded it, no CPU time."""

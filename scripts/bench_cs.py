@@ -31,7 +31,8 @@ check: no strategy's scored fuel below DP's by more than its stated grid error o
 cell, medians over seeds, training wall and CPU time; writes bench_cs.csv (cells),
 bench_cs_refs.csv (rule, DP, ECMS, A-ECMS) and bench_cs_train.csv (trainings) under --out; its
 last line is the CSV's path. A second call with the same --out scores the runs the first one
-finished as they are and reuses its refs.csv (delete them after changing the code or overrides).
+finished as they are and reuses its refs.csv, which is rewritten as each vehicle's references
+end (delete them after changing the code or overrides).
 """
 
 from __future__ import annotations
@@ -44,7 +45,14 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from _bench import evaluate_final, preset, train_timed, trained_earlier, worker_pool
+from _bench import (
+    evaluate_final,
+    kept_references,
+    preset,
+    train_timed,
+    trained_earlier,
+    worker_pool,
+)
 
 FUEL_LIMIT = {"wltp_c3": 1.03}   # x DP's SOC-corrected fuel; other cycles 1.05
 OTHER_LIMIT = 1.05
@@ -228,7 +236,6 @@ def main() -> None:
                         help="score the runs already under --out/runs (no training)")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
-    from hev_rl import runs
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -257,9 +264,7 @@ def main() -> None:
         evaluations = [pool.submit(_evaluate, row, cycles,
                                    problems[row["vehicle"]]["start_cost_kj"])
                        for row in train_rows]
-        refs = pd.concat([done, pd.DataFrame([r for f in references for r in f.result()])],
-                         ignore_index=True)
-        runs.write_atomic(refs_path, refs.to_csv(index=False))  # re-read by a later call
+        refs = kept_references(refs_path, done, references)  # re-read by a later call
         refs = refs[refs.vehicle.isin(vehicles) & refs.cycle.isin(cycles)]
         cells = pd.DataFrame([r for f in evaluations for r in f.result()])
     trains = pd.DataFrame(train_rows)

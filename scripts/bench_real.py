@@ -12,8 +12,8 @@ days (with A-ECMS, whose split it biases, calibrated on training days) into --ou
 `experiment=cs_engine` trained on WLTP-C3: the runs under --wltp-out are reused where they have
 a final checkpoint (bench_cs's), else trained there. Per (vehicle, day): DP, ECMS (s bisected on
 the day it drives), A-ECMS calibrated on WLTP-C3 (`aecms_wltp`) and on the training days
-(`aecms_real`, cs_real's reward.aecms_fit_cycle), and the rule; kept in --out/refs.csv and
-reused by a later call with the same --out.
+(`aecms_real`, cs_real's reward.aecms_fit_cycle), and the rule; kept in --out/refs.csv as each
+vehicle's end, and reused by a later call with the same --out.
 
 Scored as bench_cs scores: the scored fuel (SOC-corrected fuel + starts at their price) as a
 share of DP's. Prints one line per (day, strategy): the mean share over vehicles and seeds; the
@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from _bench import evaluate_final, train_timed, worker_pool
+from _bench import evaluate_final, kept_references, train_timed, worker_pool
 from bench_cs import (
     FUEL,
     SOC_TOLERANCE,
@@ -158,10 +158,7 @@ def main() -> None:
                       for v in vehicles if any((v, d) not in have for d in days)]
         evaluations = [pool.submit(_evaluate, f.result(), days, problems[v]["start_cost_kj"],
                                    label) for label, v, f in jobs]
-        refs = pd.concat([done, pd.DataFrame([r for f in references for r in f.result()])],
-                         ignore_index=True)
-        # kept for a later call: written whole or not at all
-        runs.write_atomic(refs_path, refs.to_csv(index=False))
+        refs = kept_references(refs_path, done, references)  # kept for a later call
         refs = refs[refs.vehicle.isin(vehicles) & refs.cycle.isin(days)]
         cells = pd.DataFrame([r for f in evaluations for r in f.result()])
     result = judge(cells, refs)

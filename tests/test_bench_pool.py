@@ -70,3 +70,58 @@ def test_workers_end_when_the_benchmark_is_killed(context, tmp_path):
             parent.kill()
         if worker is not None and _running(worker):
             os.kill(worker, signal.SIGKILL)
+
+
+def _kept_references():
+    sys.path.insert(0, str(SCRIPTS))
+    from _bench import kept_references
+
+    return kept_references
+
+
+def test_references_kept_as_each_vehicle_ends(tmp_path):
+    """A benchmark cut short keeps the references it finished: refs.csv holds the earlier calls'
+    rows and every vehicle whose future ended, even when a later one fails."""
+    import threading
+    from concurrent.futures import Future
+
+    import pandas as pd
+
+    refs_path = tmp_path / "refs.csv"
+    done = pd.DataFrame([{"vehicle": "prius", "cycle": "udds", "fuel_kwh": 1.0}])
+    finished, failing = Future(), Future()
+    finished.set_result([{"vehicle": "yaris", "cycle": "udds", "fuel_kwh": 2.0}])
+
+    def fail_once_written():  # the second vehicle fails after the first one's rows are on disk
+        # (or after 120 s, so that a helper which writes only at the end fails the test, not
+        # hangs it)
+        for _ in range(12000):
+            if refs_path.exists():
+                break
+            threading.Event().wait(0.01)
+        failing.set_exception(RuntimeError("DP ran out of memory"))
+
+    threading.Thread(target=fail_once_written, daemon=True).start()
+    with pytest.raises(RuntimeError, match="out of memory"):
+        _kept_references()(refs_path, done, [finished, failing])
+    kept = pd.read_csv(refs_path)
+    assert list(zip(kept.vehicle, kept.fuel_kwh, strict=True)) == [("prius", 1.0), ("yaris", 2.0)]
+    assert not list(tmp_path.glob(".refs.csv.*"))  # written whole (temporary file, then rename)
+
+
+def test_references_all_kept(tmp_path):
+    from concurrent.futures import Future
+
+    import pandas as pd
+
+    futures = []
+    for vehicle in ("volt", "i3"):
+        futures.append(Future())
+        futures[-1].set_result([{"vehicle": vehicle, "cycle": c, "fuel_kwh": len(c)}
+                                for c in ("udds", "us06x")])
+    empty = pd.DataFrame(columns=["vehicle", "cycle"])
+    refs = _kept_references()(tmp_path / "refs.csv", empty, futures)
+    on_disk = pd.read_csv(tmp_path / "refs.csv")
+    assert sorted(zip(refs.vehicle, refs.cycle, strict=True)) == sorted(
+        zip(on_disk.vehicle, on_disk.cycle, strict=True))
+    assert len(on_disk) == 4 and set(on_disk.vehicle) == {"volt", "i3"}
