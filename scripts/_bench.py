@@ -21,8 +21,11 @@ def worker_pool(jobs: int, mp_context=None) -> ProcessPoolExecutor:
     benchmark stopped by a signal it does not handle (`kill`, `pkill -f`, a CI timeout) takes
     no worker with it: each runs the cell it holds to its end. Measured: two compare_peers
     workers left so ran 14 and 11 min of CPU beside the next grid and doubled its first seed's
-    training times. Here each worker asks the kernel for SIGTERM when its parent dies (Linux's
-    PR_SET_PDEATHSIG; elsewhere nothing changes)."""
+    training times. Here each worker asks the kernel for SIGKILL when its parent dies (Linux's
+    PR_SET_PDEATHSIG; elsewhere nothing changes). Not SIGTERM: a training notes SIGTERM and
+    stops after its step, and the worker then went on to the cells already queued for it (two
+    bench_cs trainings ran on for minutes). Nothing is half-written: every file is written to a
+    temporary one and renamed, and a run left without its final checkpoint is trained again."""
     return ProcessPoolExecutor(jobs, mp_context=mp_context, initializer=_end_with_parent,
                                initargs=(os.getpid(),))
 
@@ -33,7 +36,7 @@ def _end_with_parent(parent_pid: int) -> None:
     import ctypes
 
     pr_set_pdeathsig = 1  # <linux/prctl.h>
-    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGTERM))
+    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGKILL))
     if os.getppid() != parent_pid:  # the parent died before the request took effect
         os._exit(1)
 

@@ -21,8 +21,10 @@ import multiprocessing, sys, time
 sys.path.insert(0, sys.argv[1])
 from _bench import worker_pool
 
-def cell(path):
-    import os, time
+def cell(path, notes_sigterm):
+    import os, signal, time
+    if notes_sigterm:  # as training does: SIGTERM noted, the step finished, a checkpoint written
+        signal.signal(signal.SIGTERM, lambda signum, frame: None)
     with open(path + ".tmp", "w") as f:
         f.write(str(os.getpid()))
     os.replace(path + ".tmp", path)
@@ -30,7 +32,7 @@ def cell(path):
 
 if __name__ == "__main__":
     pool = worker_pool(1, multiprocessing.get_context(sys.argv[3]))
-    pool.submit(cell, sys.argv[2])
+    pool.submit(cell, sys.argv[2], sys.argv[4] == "1")
     time.sleep(120)
 """
 
@@ -46,10 +48,15 @@ def _running(pid: int) -> bool:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
 @pytest.mark.parametrize("context", ["spawn", "fork"])
-def test_workers_end_when_the_benchmark_is_killed(context, tmp_path):
+@pytest.mark.parametrize("notes_sigterm", [False, True])
+def test_workers_end_when_the_benchmark_is_killed(context, notes_sigterm, tmp_path):
+    """Also a worker whose cell handles SIGTERM, as a training does (it stops after the step and
+    checkpoints): asked for SIGTERM at its parent's death, such a worker went on to the cells
+    already queued for it (two bench_cs trainings ran on after the benchmark was killed)."""
     pid_file, script = tmp_path / "worker.pid", tmp_path / "benchmark.py"
     script.write_text(PARENT)  # a file, not -c: a spawned worker imports its __main__ by path
-    parent = subprocess.Popen([sys.executable, str(script), str(SCRIPTS), str(pid_file), context])
+    parent = subprocess.Popen([sys.executable, str(script), str(SCRIPTS), str(pid_file), context,
+                               "1" if notes_sigterm else "0"])
     worker = None
     try:
         deadline = time.monotonic() + 60
