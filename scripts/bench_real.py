@@ -13,7 +13,7 @@ days (with A-ECMS, whose split it biases, calibrated on training days) into --ou
 a final checkpoint (bench_cs's), else trained there. Per (vehicle, day): DP, ECMS (s bisected on
 the day it drives), A-ECMS calibrated on WLTP-C3 (`aecms_wltp`) and on the training days
 (`aecms_real`, cs_real's reward.aecms_fit_cycle), and the rule; kept in --out/refs.csv as each
-vehicle's end, and reused by a later call with the same --out.
+vehicle's references end, and reused by a later call with the same --out.
 
 Scored as bench_cs scores: the scored fuel (SOC-corrected fuel + starts at their price) as a
 share of DP's. Prints one line per (day, strategy): the mean share over vehicles and seeds; the
