@@ -1,19 +1,23 @@
-"""Why DP costs more on some vehicles: the share of its SOC grid that steps every action.
+"""Why DP costs more on some vehicles: the share of its SOC grid whose battery limits differ
+from the reference's, and what screening each action there saves.
 
     python scripts/dp_cost_by_vehicle.py                      # bench_cs's ten vehicles, a real day
     python scripts/dp_cost_by_vehicle.py --cycle wltp_c3 --no-time
 
 The backward pass (`hev_rl.optimal.kernels.backward_induction_engine`) steps every action once
 from a mid-window SOC and reuses those rows at every grid point whose battery limits come out
-the same (`kernels._same_outcome`); a point where they differ steps every action itself. On a
-small battery the limits depend on SOC near both ends of the window (the charge a 1 s step can
-take or give is below what the motor could move), so that share is large and a pass costs
-several times as much. Printed per vehicle, on the problem bench_real's references solve
+the same (`kernels._same_outcome`). On a small battery the limits depend on SOC near both ends
+of the window (the charge a 1 s step can take or give is below what the motor could move), so
+the share of points where they differ is large. Such a point steps only the actions its motor
+limits bind and takes the reference's rows for the rest (`kernels._action_unlimited`); before,
+it stepped them all. Printed per vehicle, on the problem bench_real's references solve
 (`--experiment`'s load-point shifting, start price and start SOC, as `bench_cs.problem_of`
-reads them from conf/): the share, counted with the
-kernel's own functions at the cycle's most common step; and (unless --no-time) one backward
-pass from the relaxed state, as the DP's first, timed in this process, with its ratio to the
-first vehicle's.
+reads them from conf/): the share, counted with the kernel's own functions at the cycle's most
+common step; and (unless --no-time) one backward pass from the relaxed state, as the DP's
+first, timed in this process with the screen (`pass_s`, and its ratio to the first vehicle's)
+and without it (`unscreened_s`) one after the other, and the ratio of the two, with the largest
+difference between the two cost-to-go arrays relative to their size (they are the same to
+rounding: the screen keeps only rows the point would step to the same outcome).
 """
 
 from __future__ import annotations
@@ -75,7 +79,8 @@ def main() -> None:
           f"experiment={args.experiment}: load shifting {posed['load_shifting']}, "
           f"{posed['start_cost_kj']:g} kJ a start")
     print(f"{'vehicle':14s} {'battery':>9s} {'window':>9s} {'stepped':>8s}"
-          + ("" if args.no_time else f" {'pass_s':>7s} {'x first':>7s}"))
+          + ("" if args.no_time else f" {'pass_s':>7s} {'x first':>7s} {'unscreened_s':>12s}"
+                                      f" {'screened/un':>11s} {'max rel diff':>12s}"))
     first_s = None
     if not args.no_time:  # the kernel loaded (or compiled) before any pass is timed
         backward(dp_problem(vehicles[0], crop_cycle(cyc, 0, 60, "warm-up")))
@@ -86,10 +91,16 @@ def main() -> None:
                 f"{100 * stepped_share(problem):7.1f}%")
         if not args.no_time:
             began = time.perf_counter()
-            backward(problem)
+            screened = backward(problem)
             pass_s = time.perf_counter() - began
+            began = time.perf_counter()
+            unscreened = backward(problem, screen_actions=False)
+            unscreened_s = time.perf_counter() - began
             first_s = first_s or pass_s
-            line += f" {pass_s:7.1f} {pass_s / first_s:7.2f}"
+            diff = float(np.max(np.abs(screened - unscreened)
+                                / np.maximum(np.abs(unscreened), 1.0)))
+            line += (f" {pass_s:7.1f} {pass_s / first_s:7.2f} {unscreened_s:12.1f}"
+                     f" {pass_s / unscreened_s:11.2f} {diff:12.1e}")
         print(line, flush=True)
 
 

@@ -119,7 +119,8 @@ def test_forward_resimulation_matches_the_dp_estimate(prius_hwfet_cs):
 
 @pytest.mark.parametrize(("db_id", "init_soc", "engine_state"), [
     (PRIUS_DB_ID, None, False), (PRIUS_DB_ID, 0.26, False), (PRIUS_DB_ID, 0.26, True),
-    (36, 0.27, False), (36, 0.6, True), (36, 0.93, True)])
+    (36, 0.27, False), (36, 0.6, True), (36, 0.93, True), (35, 0.41, True), (35, 0.79, True),
+    (35, 0.41, False)])
 def test_backward_reuse_of_interior_rows_changes_nothing(db_id, init_soc, engine_state):
     """Reusing the mid-window rows at grid points with the same battery limits, or with limits
     too high to bind (`kernels.free_limits_kw`), gives the cost-to-go of stepping every point
@@ -127,7 +128,9 @@ def test_backward_reuse_of_interior_rows_changes_nothing(db_id, init_soc, engine
     where the limits differ and the points step themselves; the 2016 Prius Two (DB row 36) has
     a 0.75 kWh battery rated 1000 kW, whose limits are the charge left in the step: different at
     every SOC, binding near either end of its window (0.25-0.95). With the engine's state (load
-    shifting and a start cost) the other kernel."""
+    shifting and a start cost) the other kernel. The 2022 Yaris Hybrid (DB row 35, 0.76 kWh, a
+    0.40-0.80 window) near either end: where the point's limits differ, each action takes the
+    reference's outcome where they do not bind it (`kernels._action_unlimited`)."""
     veh = load_vehicle(db_id)
     udds = resolve_cycle("udds")
     cyc = Cycle("udds-start", *(np.asarray(a)[:120] for a in (udds.time_s, udds.speed_mps,
@@ -139,6 +142,73 @@ def test_backward_reuse_of_interior_rows_changes_nothing(db_id, init_soc, engine
     assert problem.engine_state == engine_state
     reused, exact = dp_module.backward(problem), dp_module.backward(problem, reuse_interior=False)
     np.testing.assert_allclose(reused, exact, rtol=1e-10, atol=1e-6)
+
+
+@pytest.mark.parametrize(("db_id", "cycle", "shield"), [
+    (35, "udds", 0), (36, "udds", 0), (35, "us06", P.SHIELD_FILL), (36, "us06", P.SHIELD_HOLD)])
+def test_action_screen_keeps_only_outcomes_the_point_would_step(db_id, cycle, shield):
+    """`kernels._action_unlimited` says an action's outcome from a grid point near either end of
+    a small battery's window is the mid-window reference's: wherever it says so, stepping the
+    action from that point gives the same engine input, battery output, speed and engine state,
+    to the bit. And it is a screen, not a pass: it says so for some actions and not for others,
+    and among those it turns away are outcomes that do differ. DP's modes have no shield; the
+    screen is written for any ACTION mode, so US06's launches, beyond the small motors, are also
+    run with the agent's shields (the hold from an engine it raised a step before)."""
+    from hev_rl.optimal import kernels as K
+
+    veh = load_vehicle(db_id)
+    kv = veh.kernel
+    full = resolve_cycle(cycle)
+    cyc = Cycle(f"{cycle}-start", *(np.asarray(a)[:200] for a in (full.time_s, full.speed_mps,
+                                                                   full.grade)))
+    problem = make_problem(veh, cyc, 0.5, replace(default_settings(soc_points=50,
+                                                                   action_points=11),
+                                                  load_shifting=True, start_cost_kj=30.0))
+    mode = problem.mode | shield
+    hidden = dp_module.engine_hidden_rows(problem, dp_module.relaxed_hidden_rows(problem))
+    hidden[1, :, P.FC_FORCED_ON] = 1.0  # an engine the shield raised, still in its on-time
+    mid = 0.5 * (kv.min_soc + kv.max_soc)
+    socs = np.concatenate([np.linspace(kv.min_soc, kv.min_soc + 0.04, 9),
+                           np.linspace(kv.max_soc - 0.04, kv.max_soc, 9)])
+    ref, row, out = (np.empty(P.N_SIGNALS) for _ in range(3))
+    kept = turned_away = differing = 0
+    for i in range(1, len(cyc)):
+        dt_s = cyc.time_s[i] - cyc.time_s[i - 1]
+        args = (kv, dt_s, cyc.speed_mps[i], cyc.sin_slope[i], cyc.cos_slope[i])
+        for e in range(2):
+            prev = hidden[e, i - 1].copy()
+            hold = P._shield_hold(kv, dt_s, prev[P.FC_FORCED_ON], prev[P.FC_TIME_ON_S], mode)
+            ref_rows = []
+            for action in problem.actions[i]:
+                prev[P.SOC], prev[P.ESS_KWH] = mid, mid * kv.ess_max_kwh
+                P.step_one(*args, prev, action, mode, ref)
+                ref_rows.append(ref.copy())
+            if ref_rows[0][P.TRANS_KW_IN_REQ] <= 0.0:
+                continue
+            for soc in socs:
+                prev[P.SOC], prev[P.ESS_KWH] = soc, soc * kv.ess_max_kwh
+                P.step_one(*args, prev, problem.actions[i, 0], mode, row)
+                same, aux_fc = K._screens_actions(row, ref_rows[0], kv)
+                if not same:
+                    continue
+                for k in range(1, problem.actions.shape[1]):
+                    met, trans_out_kw = K._met_at_trace(ref_rows[k], cyc.speed_mps[i])
+                    says = met and K._action_unlimited(
+                        kv, mode, problem.actions[i, k], row[P.TRANS_KW_IN_REQ],
+                        trans_out_kw, hold, row[P.CUR_MAX_FC_KW_OUT], aux_fc,
+                        ref_rows[0][P.CUR_MAX_MC_KW_OUT], ref_rows[0][P.CUR_MAX_MECH_MC_KW_IN],
+                        row[P.CUR_MAX_MC_KW_OUT], row[P.CUR_MAX_MECH_MC_KW_IN])
+                    P.step_one(*args, prev, problem.actions[i, k], mode, out)
+                    outcome = [out[s] for s in (P.FC_KW_IN, P.ESS_KW_OUT, P.MPS_ACH, P.FC_KW_OUT)]
+                    reference = [ref_rows[k][s] for s in (P.FC_KW_IN, P.ESS_KW_OUT, P.MPS_ACH,
+                                                          P.FC_KW_OUT)]
+                    if says:
+                        kept += 1
+                        assert outcome == reference, (i, e, soc, k)
+                    else:
+                        turned_away += 1
+                        differing += outcome != reference
+    assert kept > 0 and turned_away > 0 and differing > 0, (kept, turned_away, differing)
 
 
 def test_closed_loop_pass_is_the_loop_itself():

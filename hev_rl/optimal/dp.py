@@ -130,7 +130,7 @@ def engine_hidden_rows(problem: Problem, hidden: np.ndarray) -> np.ndarray:
 
 
 def backward(problem: Problem, reuse_interior: bool = True,
-             hidden: np.ndarray | None = None) -> np.ndarray:
+             hidden: np.ndarray | None = None, screen_actions: bool = True) -> np.ndarray:
     """The cost-to-go, kJ, from the end of each step: (T, n_soc), or (T, 2, n_soc) with the
     engine's state (`Problem.engine_state`; see `kernels.backward_induction` for
     `reuse_interior`). `hidden` (T, N_SIGNALS): the rows each step starts from apart from SOC;
@@ -145,14 +145,14 @@ def backward(problem: Problem, reuse_interior: bool = True,
             problem.vehicle.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope, cyc.cos_slope,
             engine_hidden_rows(problem, hidden), grid, problem.actions, problem.mode,
             problem.ess_weight, problem.settings.speed_miss_kj_per_mps,
-            problem.settings.start_cost_kj, reuse_interior, cost_to_go)
+            problem.settings.start_cost_kj, reuse_interior, screen_actions, cost_to_go)
         return cost_to_go
     cost_to_go = np.empty((len(cyc), grid.size))
     cost_to_go[-1] = problem.terminal_kj(grid)
     K.backward_induction(problem.vehicle.kernel, cyc.time_s, cyc.speed_mps, cyc.sin_slope,
                          cyc.cos_slope, np.ascontiguousarray(hidden), grid, problem.actions,
                          problem.ess_weight, problem.settings.speed_miss_kj_per_mps, reuse_interior,
-                         cost_to_go)
+                         screen_actions, cost_to_go)
     return cost_to_go
 
 

@@ -103,9 +103,65 @@ def _same_outcome(veh, soc, dt_s, ref, free_out_kw, free_chg_kw):
             and ref_chg_kw >= free_chg_kw)
 
 
+@_inline
+def _met_at_trace(row, cyc_mps):
+    """(whether the step that produced `row` met the trace at its first test, at the cycle's own
+    speed, and then the transmission output it was asked for). A step that first fell short
+    and was re-solved ends below the trace's speed or not met: only a first-test pass ends both
+    at the trace and met."""
+    # (a re-solved step's output is the limit it fell short of: another point's lower limit
+    # re-solves to another speed)
+    met = row[P.CYC_MET] > 0.5 and row[P.MPS_ACH] == cyc_mps
+    return met, row[P.TRANS_KW_OUT]
+
+
+@_inline
+def _screens_actions(row, ref, veh):
+    """A grid point's first action (`row`) and the reference's (`ref`) share what every action
+    of a traction step reads from SOC but the motor's limits: the traction demand and the aux
+    split (the engine's limit does not read SOC). Then `_action_unlimited` can tell, action by
+    action, which outcomes are the reference's. Returns (whether they do, aux from the engine)."""
+    cur_max_fc = ref[P.CUR_MAX_FC_KW_OUT]
+    aux_ess_ref, aux_fc = P._aux_split(veh, ref[P.CUR_ESS_MAX_KW_OUT], cur_max_fc)
+    aux_ess, _ = P._aux_split(veh, row[P.CUR_ESS_MAX_KW_OUT], cur_max_fc)
+    same = (aux_ess == aux_ess_ref and row[P.CUR_MAX_FC_KW_OUT] == cur_max_fc
+            and row[P.TRANS_KW_IN_REQ] == ref[P.TRANS_KW_IN_REQ])
+    return same, aux_fc
+
+
+@_inline
+def _action_unlimited(veh, mode, action, trans_in_req, trans_out_req, hold, cur_max_fc,
+                      aux_from_fc, ref_mc_out_kw, ref_regen_kw, mc_out_kw, regen_kw):
+    """At a traction step met from the reference SOC, does `action` come out the same from a
+    grid point whose motor limits (drive `mc_out_kw`, regen `regen_kw`, from its battery's) are
+    not the reference's? It does where neither set binds it: the shield asks the engine for the
+    same power under both (`physics._engine_for_traction`), the trace is met under both, and the
+    motor's share lies within both. Then every later part of the step (battery output, engine,
+    costs) is the same, and only the charge it starts from differs. The same expressions as
+    `physics.step_one`, so the same floating-point results; the aux split (`_aux_split`) must
+    already be the same at both."""
+    fc_ref, raised_ref, _ = P._engine_for_traction(veh, action, mode, trans_in_req,
+                                                   ref_mc_out_kw, hold, cur_max_fc,
+                                                   aux_from_fc, np.inf)
+    fc, raised, trans_max = P._engine_for_traction(veh, action, mode, trans_in_req, mc_out_kw,
+                                                   hold, cur_max_fc, aux_from_fc, np.inf)
+    # (`raised` sets the shield's flag in the row; it can differ where fc does not, at the
+    # engine's limit)
+    # (with no traction limit the transmission's bound is the motor's and engine's alone; the
+    # reference, met, was within the traction limit, which does not depend on SOC)
+    if fc != fc_ref or raised != raised_ref or trans_out_req > trans_max:
+        return False
+    # (met, the motor's share is within its drive limit up to rounding: checked, so that
+    # rounding cannot let one through)
+    mc_kw = P._trans_in(veh, trans_out_req) - fc
+    return (mc_kw >= -regen_kw and mc_kw >= -ref_regen_kw and mc_kw <= mc_out_kw
+            and mc_kw <= ref_mc_out_kw)
+
+
 @_jit
 def backward_induction(veh, time_s, cyc_mps, sin_slope, cos_slope, hidden, soc_grid, actions,
-                       ess_weight, miss_penalty_kj_per_mps, reuse_interior, cost_to_go):
+                       ess_weight, miss_penalty_kj_per_mps, reuse_interior, screen_actions,
+                       cost_to_go):
     """Fill cost_to_go[i, j]: the least cost from SOC soc_grid[j] at the end of step i.
 
     `cost_to_go[T - 1]` must hold the terminal cost on entry. `hidden[i]` is the row that step
@@ -119,7 +175,12 @@ def backward_induction(veh, time_s, cyc_mps, sin_slope, cos_slope, hidden, soc_g
     where a limit depends on SOC, step every action themselves. Where the point's limits are the
     reference's (both at ess_max_kw: most of a long trip's wide band), or both sets are too
     high to bind (`free_limits_kw`: an HEV's 1000 kW battery), that is known without stepping
-    (`_same_outcome`); elsewhere one probing step tells.
+    (`_same_outcome`); elsewhere one probing step tells. Where it tells that the limits differ
+    (a small battery near either end of its window: within a 1 s step it can give or take less
+    than the motor moves), the point still takes the reference's row for each action its own
+    motor limits do not bind (`_action_unlimited`: at a traction step, most actions of a point
+    near min_soc charge or ask little of the motor, near max_soc most discharge), and steps
+    only the others (`screen_actions=False` steps them all, as before).
     `reuse_interior=False` steps every point and action (tests check the two agree).
 
     One thread: a step is now so little work (about one step_one per grid point) that a
@@ -140,6 +201,8 @@ def backward_induction(veh, time_s, cyc_mps, sin_slope, cos_slope, hidden, soc_g
     ref_limits = np.empty(P.N_SIGNALS)
     ref_cost_kj = np.empty(n_actions)
     ref_dsoc = np.empty(n_actions)
+    ref_met = np.zeros(n_actions, dtype=np.bool_)
+    ref_trans_out_kw = np.empty(n_actions)
     prev = np.empty(P.N_SIGNALS)
     out = np.empty(P.N_SIGNALS)
     for i in range(n_steps - 1, 0, -1):
@@ -158,10 +221,12 @@ def backward_induction(veh, time_s, cyc_mps, sin_slope, cos_slope, hidden, soc_g
             ref_cost_kj[k] = step_cost_kj(ref_out, cyc_mps[i], dt_s, ess_weight,
                                           miss_penalty_kj_per_mps)
             ref_dsoc[k] = (ref_prev[P.ESS_KWH] - ref_out[P.ESS_KWH]) / kwh_per_soc
+            ref_met[k], ref_trans_out_kw[k] = _met_at_trace(ref_out, cyc_mps[i])
             if ref_out[P.TRANS_KW_IN_REQ] <= 0.0:
                 n_ref = k + 1  # no traction demand: every action gives the engine nothing
                 break
         prev[:] = hidden[i - 1]
+        hold = P._shield_hold(veh, dt_s, prev[P.FC_FORCED_ON], prev[P.FC_TIME_ON_S], P.ACTION)
         for j in range(n_soc):
             soc = soc_grid[j]
             if reuse_interior and _same_outcome(veh, soc, dt_s, ref_limits, free_out_kw,
@@ -187,12 +252,24 @@ def backward_induction(veh, time_s, cyc_mps, sin_slope, cos_slope, hidden, soc_g
                     if cost < best:
                         best = cost
             elif out[P.TRANS_KW_IN_REQ] > 0.0:
+                # each action as the reference's where the point's motor limits do not bind it
+                screen, aux_fc = _screens_actions(out, ref_limits, veh)
+                screen = screen and reuse_interior and screen_actions and n_ref == n_actions
+                trans_in_req, cur_max_fc = out[P.TRANS_KW_IN_REQ], out[P.CUR_MAX_FC_KW_OUT]
+                mc_out_kw, regen_kw = out[P.CUR_MAX_MC_KW_OUT], out[P.CUR_MAX_MECH_MC_KW_IN]
                 for k in range(1, n_actions):
-                    P.step_one(veh, dt_s, cyc_mps[i], sin_slope[i], cos_slope[i], prev,
-                               actions[k], P.ACTION, out)
-                    cost = (step_cost_kj(out, cyc_mps[i], dt_s, ess_weight,
-                                         miss_penalty_kj_per_mps)
-                            + interp_uniform(after, soc_lo, soc_step, out[P.SOC]))
+                    if screen and ref_met[k] and _action_unlimited(
+                            veh, P.ACTION, actions[k], trans_in_req, ref_trans_out_kw[k], hold,
+                            cur_max_fc, aux_fc, ref_limits[P.CUR_MAX_MC_KW_OUT],
+                            ref_limits[P.CUR_MAX_MECH_MC_KW_IN], mc_out_kw, regen_kw):
+                        cost = ref_cost_kj[k] + interp_uniform(after, soc_lo, soc_step,
+                                                               soc - ref_dsoc[k])
+                    else:
+                        P.step_one(veh, dt_s, cyc_mps[i], sin_slope[i], cos_slope[i], prev,
+                                   actions[k], P.ACTION, out)
+                        cost = (step_cost_kj(out, cyc_mps[i], dt_s, ess_weight,
+                                             miss_penalty_kj_per_mps)
+                                + interp_uniform(after, soc_lo, soc_step, out[P.SOC]))
                     if cost < best:
                         best = cost
             cost_to_go[i - 1, j] = best
@@ -321,7 +398,7 @@ def _is_on(row):
 @_jit
 def backward_induction_engine(veh, time_s, cyc_mps, sin_slope, cos_slope, hidden, soc_grid,
                               actions, mode, ess_weight, miss_penalty_kj_per_mps, start_cost_kj,
-                              reuse_interior, cost_to_go):
+                              reuse_interior, screen_actions, cost_to_go):
     """Fill cost_to_go[i, e, j]: the least cost from SOC soc_grid[j] with the engine on (e = 1)
     or off (e = 0) at the end of step i; `cost_to_go[T - 1]` holds the terminal cost on entry.
     `hidden[e, i]` is the row step i + 1 starts from apart from its SOC, for an engine off
@@ -330,7 +407,7 @@ def backward_induction_engine(veh, time_s, cyc_mps, sin_slope, cos_slope, hidden
     was off pays `start_cost_kj`. `actions[i, k]`: step i's candidates (T, K; with load
     shifting engine powers that include shares of the step's demand). As `backward_induction`,
     every action is stepped once from a reference SOC and the rows reused where the battery's
-    limits come out the same."""
+    limits come out the same, and action by action where they differ but do not bind it."""
     n_steps = time_s.size
     n_soc = soc_grid.size
     n_actions = actions.shape[1]
@@ -345,6 +422,8 @@ def backward_induction_engine(veh, time_s, cyc_mps, sin_slope, cos_slope, hidden
     ref_cost_kj = np.empty(n_actions)
     ref_dsoc = np.empty(n_actions)
     ref_on = np.zeros(n_actions, dtype=np.int64)
+    ref_met = np.zeros(n_actions, dtype=np.bool_)
+    ref_trans_out_kw = np.empty(n_actions)
     prev = np.empty(P.N_SIGNALS)
     out = np.empty(P.N_SIGNALS)
     for i in range(n_steps - 1, 0, -1):
@@ -364,10 +443,12 @@ def backward_induction_engine(veh, time_s, cyc_mps, sin_slope, cos_slope, hidden
                 ref_cost_kj[k] = (step_cost_kj(ref_out, cyc_mps[i], dt_s, ess_weight,
                                                miss_penalty_kj_per_mps) + start_kj * ref_on[k])
                 ref_dsoc[k] = (ref_prev[P.ESS_KWH] - ref_out[P.ESS_KWH]) / kwh_per_soc
+                ref_met[k], ref_trans_out_kw[k] = _met_at_trace(ref_out, cyc_mps[i])
                 if ref_out[P.TRANS_KW_IN_REQ] <= 0.0:
                     n_ref = k + 1  # no traction demand: every action gives the engine nothing
                     break
             prev[:] = hidden[e, i - 1]
+            hold = P._shield_hold(veh, dt_s, prev[P.FC_FORCED_ON], prev[P.FC_TIME_ON_S], mode)
             for j in range(n_soc):
                 soc = soc_grid[j]
                 if reuse_interior and _same_outcome(veh, soc, dt_s, ref_limits, free_out_kw,
@@ -395,14 +476,28 @@ def backward_induction_engine(veh, time_s, cyc_mps, sin_slope, cos_slope, hidden
                         if cost < best:
                             best = cost
                 elif out[P.TRANS_KW_IN_REQ] > 0.0:
+                    # each action as the reference's where the point's motor limits do not
+                    # bind it
+                    screen, aux_fc = _screens_actions(out, ref_limits, veh)
+                    screen = (screen and reuse_interior and screen_actions
+                              and n_ref == n_actions)
+                    trans_in_req, cur_max_fc = out[P.TRANS_KW_IN_REQ], out[P.CUR_MAX_FC_KW_OUT]
+                    mc_out_kw, regen_kw = out[P.CUR_MAX_MC_KW_OUT], out[P.CUR_MAX_MECH_MC_KW_IN]
                     for k in range(1, n_actions):
-                        P.step_one(veh, dt_s, cyc_mps[i], sin_slope[i], cos_slope[i], prev,
-                                   actions[i, k], mode, out)
-                        on = 1 if _is_on(out) else 0
-                        cost = (step_cost_kj(out, cyc_mps[i], dt_s, ess_weight,
-                                             miss_penalty_kj_per_mps) + start_kj * on
-                                + interp_uniform(cost_to_go[i, on], soc_lo, soc_step,
-                                                 out[P.SOC]))
+                        if screen and ref_met[k] and _action_unlimited(
+                                veh, mode, actions[i, k], trans_in_req, ref_trans_out_kw[k],
+                                hold, cur_max_fc, aux_fc, ref_limits[P.CUR_MAX_MC_KW_OUT],
+                                ref_limits[P.CUR_MAX_MECH_MC_KW_IN], mc_out_kw, regen_kw):
+                            cost = ref_cost_kj[k] + interp_uniform(
+                                cost_to_go[i, ref_on[k]], soc_lo, soc_step, soc - ref_dsoc[k])
+                        else:
+                            P.step_one(veh, dt_s, cyc_mps[i], sin_slope[i], cos_slope[i], prev,
+                                       actions[i, k], mode, out)
+                            on = 1 if _is_on(out) else 0
+                            cost = (step_cost_kj(out, cyc_mps[i], dt_s, ess_weight,
+                                                 miss_penalty_kj_per_mps) + start_kj * on
+                                    + interp_uniform(cost_to_go[i, on], soc_lo, soc_step,
+                                                     out[P.SOC]))
                         if cost < best:
                             best = cost
                 cost_to_go[i - 1, e, j] = best

@@ -380,21 +380,32 @@ def _component_limits(veh, dt_s, soc_prev, prev_fc_kw_out, prev_mc_mech_kw_out, 
 
 
 @_inline
+def _shield_hold(veh, dt_s, prev_forced_on, prev_fc_time_on, mode):
+    """Is an engine that the shield raised still in its minimum on-time? FC_FORCED_ON carries
+    the shield's flag from step to step in the ACTION modes."""
+    return ((mode & SHIELD_MASK) == SHIELD_HOLD and prev_forced_on > 0.5
+            and prev_fc_time_on < veh.min_fc_time_on - dt_s)
+
+
+@_inline
+def _aux_split(veh, cur_ess_max_out, cur_max_fc):
+    """The ACTION modes' aux load: (from the battery, from the engine). The battery carries it
+    while it can; the engine takes what it cannot."""
+    aux_kw = veh.aux_in_kw
+    aux_from_ess = 0.0 if veh.no_elec_aux else min(aux_kw, cur_ess_max_out)
+    aux_from_fc = min(aux_kw - aux_from_ess, max(cur_max_fc, 0.0))
+    return aux_kw - aux_from_fc, aux_from_fc
+
+
+@_inline
 def _action_limits(veh, dt_s, prev_forced_on, prev_fc_time_on, mode, cur_max_fc, cur_ess_max_out, cur_max_ess_chg,
                    cur_max_mc_out, cur_max_mech_mc_in):
     """2b. the ACTION modes' limits: who carries the aux load, the motor capped to what the
     battery can give (take) this step, and whether the shield still holds an engine it raised.
     Returns (aux from the battery, aux from the engine, the hold, motor drive and regen
     limits)."""
-    aux_kw = veh.aux_in_kw
-    # Is an engine that the shield raised still in its minimum on-time? FC_FORCED_ON carries
-    # the shield's flag from step to step in the ACTION modes.
-    shield_hold = ((mode & SHIELD_MASK) == SHIELD_HOLD and prev_forced_on > 0.5
-                   and prev_fc_time_on < veh.min_fc_time_on - dt_s)
-    # The battery carries the aux load while it can; the engine takes what it cannot.
-    aux_from_ess = 0.0 if veh.no_elec_aux else min(aux_kw, cur_ess_max_out)
-    aux_from_fc = min(aux_kw - aux_from_ess, max(cur_max_fc, 0.0))
-    aux_from_ess = aux_kw - aux_from_fc
+    shield_hold = _shield_hold(veh, dt_s, prev_forced_on, prev_fc_time_on, mode)
+    aux_from_ess, aux_from_fc = _aux_split(veh, cur_ess_max_out, cur_max_fc)
     cur_max_mc_out = min(cur_max_mc_out, safe_drive_kw(veh, cur_ess_max_out - aux_from_ess))
     cur_max_mech_mc_in = min(cur_max_mech_mc_in,
                              safe_regen_kw(veh, cur_max_ess_chg + aux_from_ess))
