@@ -133,8 +133,9 @@ def backward(problem: Problem, reuse_interior: bool = True,
              hidden: np.ndarray | None = None, screen_actions: bool = True) -> np.ndarray:
     """The cost-to-go, kJ, from the end of each step: (T, n_soc), or (T, 2, n_soc) with the
     engine's state (`Problem.engine_state`; see `kernels.backward_induction` for
-    `reuse_interior`). `hidden` (T, N_SIGNALS): the rows each step starts from apart from SOC;
-    default the relaxed ones (`relaxed_hidden_rows`)."""
+    `reuse_interior` and `screen_actions`, which change the cost, not the result). `hidden`
+    (T, N_SIGNALS): the rows each step starts from apart from SOC; default the relaxed ones
+    (`relaxed_hidden_rows`)."""
     cyc, grid = problem.cycle, problem.soc_grid
     if hidden is None:
         hidden = relaxed_hidden_rows(problem)
