@@ -1,0 +1,98 @@
+"""How A-ECMS's calibration on real training days keeps its SOC rule: every calibration cycle
+within the tolerance (the library's, `aecms._least_within_tolerance`), or the mean over them
+(a study, issue 38). Validation days only; nothing here changes the library.
+
+    python scripts/study_real_calibration_rule.py [--vehicles yaris,prius_two,cmax_hev,rav4]
+
+On the training days the four small-battery HEVs' calibrations could not hold all nine
+calibration cycles (the joined fit days and eight crops) within 0.02 (worst 0.0268-0.0363, the
+RAV4 0.0200 at the edge) and cost 0.4-2.4 % more scored fuel on the validation days than their
+WLTP-C3 calibrations (scripts/results/check_real_calibration.txt). Here each is calibrated again
+on the same training days with the rule on the mean |end SOC - start| over the calibration
+cycles (same tolerance, same widening where none holds), in a cache of its own, and driven on
+the validation days beside the library's real-day and WLTP-C3 calibrations (read from the
+cache). Prints each calibration's record and, per calibration, the summed scored fuel / the
+WLTP-C3 one's and the days ending beyond 0.02.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from bench_cs import metrics_of, problem_of
+from bench_real import real_fit_cycle
+
+
+def least_within_mean_tolerance(fuel: np.ndarray, d_soc: np.ndarray,
+                                settings: Mapping[str, Any]) -> tuple[int, np.ndarray, np.ndarray]:
+    """`aecms._least_within_tolerance` with its tolerance on the mean |end SOC - start| over the
+    calibration cycles instead of the worst; returns the same (index, relative fuel, worst)."""
+    relative = (fuel / fuel.min(axis=1, keepdims=True)).mean(axis=0)
+    mean_d_soc = np.abs(d_soc).mean(axis=0)
+    tol = float(settings["soc_tolerance"])
+    if mean_d_soc.min() > tol:
+        tol = float(settings["soc_tolerance_widening"]) * float(mean_d_soc.min())
+    keys = [(mean_d_soc[i] > tol, relative[i] if mean_d_soc[i] <= tol else mean_d_soc[i])
+            for i in range(fuel.shape[1])]
+    return min(range(fuel.shape[1]), key=keys.__getitem__), relative, np.abs(d_soc).max(axis=0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--vehicles", default="yaris,prius_two,cmax_hev,rav4")
+    args = parser.parse_args()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from hev_rl.controllers import aecms as A
+    from hev_rl.resolve import aecms_controller, aecms_settings, resolve_cycle
+    from hev_rl.sim.real import split_days
+
+    fit_cycle = real_fit_cycle([])
+    days = split_days("validation")
+    for vehicle in args.vehicles.split(","):
+        problem = problem_of("cs_real", vehicle, [])
+        real = {**aecms_settings(), "fit_cycle": fit_cycle}
+        controllers = {
+            "wltp": aecms_controller(vehicle, False, overrides=problem["aecms_overrides"]),
+            "real": aecms_controller(vehicle, False, real, overrides=problem["aecms_overrides"]),
+        }
+        library_rule, cache = A._least_within_tolerance, os.environ.get("HEV_RL_CACHE")
+        with tempfile.TemporaryDirectory() as scratch:
+            os.environ["HEV_RL_CACHE"] = scratch
+            A._least_within_tolerance = least_within_mean_tolerance
+            A._CALIBRATIONS.clear()
+            try:
+                controllers["real_mean"] = aecms_controller(vehicle, False, real,
+                                                            overrides=problem["aecms_overrides"])
+            finally:
+                A._least_within_tolerance = library_rule
+                A._CALIBRATIONS.clear()
+                if cache is None:
+                    os.environ.pop("HEV_RL_CACHE")
+                else:
+                    os.environ["HEV_RL_CACHE"] = cache
+        total, off = dict.fromkeys(controllers, 0.0), dict.fromkeys(controllers, 0)
+        for name, aecms in controllers.items():
+            c = aecms.calibration
+            print(f"{vehicle} {name}: s0 {c.equivalence_factor:.4f}, soc_feedback {c.soc_feedback}, "
+                  f"kinetic {c.soc_ref_kinetic}, fit {c.fit}, fit end SOC - start "
+                  f"{c.fit_d_soc:+.4f}, variants' fuel ratio {c.variants_fuel_ratio:.4f}, worst "
+                  f"|dSOC| {c.variants_worst_d_soc:.4f}, start_weight {c.start_weight}, "
+                  f"stop_weight {c.stop_weight}")
+            for day in days:
+                m = metrics_of(aecms.drive(resolve_cycle(day), problem["init_soc"]),
+                               problem["start_cost_kj"])
+                total[name] += m["scored_fuel_kwh"]
+                off[name] += abs(m["final_soc"] - m["init_soc"]) > 0.02
+        print(f"{vehicle} on the {len(days)} validation days: scored fuel / wltp's "
+              + ", ".join(f"{n} {total[n] / total['wltp']:.4f}" for n in controllers)
+              + "; days beyond 0.02 " + ", ".join(f"{n} {off[n]}" for n in controllers) + "\n",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()
