@@ -20,7 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -28,18 +28,16 @@ from bench_cs import metrics_of, problem_of
 from bench_real import real_fit_cycle
 
 
-def least_within_mean_tolerance(fuel: np.ndarray, d_soc: np.ndarray,
-                                settings: Mapping[str, Any]) -> tuple[int, np.ndarray, np.ndarray]:
-    """`aecms._least_within_tolerance` with its tolerance on the mean |end SOC - start| over the
-    calibration cycles instead of the worst; returns the same (index, relative fuel, worst)."""
-    relative = (fuel / fuel.min(axis=1, keepdims=True)).mean(axis=0)
-    mean_d_soc = np.abs(d_soc).mean(axis=0)
-    tol = float(settings["soc_tolerance"])
-    if mean_d_soc.min() > tol:
-        tol = float(settings["soc_tolerance_widening"]) * float(mean_d_soc.min())
-    keys = [(mean_d_soc[i] > tol, relative[i] if mean_d_soc[i] <= tol else mean_d_soc[i])
-            for i in range(fuel.shape[1])]
-    return min(range(fuel.shape[1]), key=keys.__getitem__), relative, np.abs(d_soc).max(axis=0)
+def mean_rule(library_rule: Callable) -> Callable:
+    """`aecms._least_within_tolerance` (`library_rule`) with its tolerance on the mean |end SOC -
+    start| over the calibration cycles instead of the worst: the library's rule given every
+    cycle's |dSOC| as that mean. Returns the same (index, relative fuel, worst |dSOC|)."""
+    def rule(fuel: np.ndarray, d_soc: np.ndarray, settings: Mapping[str, Any]
+             ) -> tuple[int, np.ndarray, np.ndarray]:
+        mean = np.broadcast_to(np.abs(d_soc).mean(axis=0), d_soc.shape)
+        i, relative, _ = library_rule(fuel, mean, settings)
+        return i, relative, np.abs(d_soc).max(axis=0)
+    return rule
 
 
 def main() -> None:
@@ -63,7 +61,7 @@ def main() -> None:
         library_rule, cache = A._least_within_tolerance, os.environ.get("HEV_RL_CACHE")
         with tempfile.TemporaryDirectory() as scratch:
             os.environ["HEV_RL_CACHE"] = scratch
-            A._least_within_tolerance = least_within_mean_tolerance
+            A._least_within_tolerance = mean_rule(library_rule)
             A._CALIBRATIONS.clear()
             try:
                 controllers["real_mean"] = aecms_controller(vehicle, False, real,
