@@ -1,6 +1,7 @@
-"""Does the paper's cycle generator, or keeping the episode that scored best on WLTP-C3, make the
-engine-timing agent (experiment=cs_engine) carry beyond WLTP-C3? A validation study for issue
-37, on validation data only.
+"""Does the paper's cycle generator, keeping the episode that scored best on WLTP-C3, or another
+authority of the residual (env.residual_engine_kj) make the engine-timing agent
+(experiment=cs_engine) carry beyond WLTP-C3? A validation study for issue 37, on validation data
+only.
 
     python scripts/study_cs_generator.py [--vehicles prius,yaris] [--seeds 0,1,2]
         [--refs outputs/bench/real_val] [--out outputs/study/cs_generator] [--jobs 2]
@@ -14,8 +15,10 @@ conf/real_split.yaml (data no setting of the WLTP-C3 bench was chosen on besides
 docs/hybrids.md): its final actor, and the actor of the episode whose evaluation on WLTP-C3
 (metrics.csv, the training cycle) had the least scored fuel (`_best`). The references (DP,
 A-ECMS calibrated on WLTP-C3) come from a `scripts/bench_real.py --days validation` run's
---out (--refs). Prints the mean share of DP of each, and the paired bootstrap of each against
-A-ECMS and against base.
+--out (--refs); those of a vehicle it did not run are made here and added to its refs.csv.
+Prints the mean share of DP of each, and the paired bootstrap of each against A-ECMS and
+against base. `engine_kj5` and `engine_kj20`: the residual's authority at 5 and 20 kJ a unit of
+u instead of cs_engine's 10.
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ import argparse
 from pathlib import Path
 
 import pandas as pd
-from _bench import evaluate_final, train_timed, worker_pool
+from _bench import evaluate_final, kept_references, train_timed, worker_pool
 from bench_cs import FUEL, metrics_of, paired_bootstrap, problem_of
+from bench_real import _refs, real_fit_cycle
 
 VARIANTS = {
     "base": [],
@@ -33,6 +37,10 @@ VARIANTS = {
                   "train.cycle_augment.crop_min_fraction=0.5",
                   "train.cycle_augment.speed_noise_std_mps=0.5",
                   "train.cycle_augment.noise_smoothing_s=5"],
+    # the residual's authority: env.residual_engine_kj x u on every engine-on candidate (10 kJ,
+    # cs_engine's, in `base`)
+    "engine_kj5": ["env.residual_engine_kj=5"],
+    "engine_kj20": ["env.residual_engine_kj=20"],
 }
 
 
@@ -76,14 +84,21 @@ def main() -> None:
 
     days = split_days("validation")
     vehicles, seeds = args.vehicles.split(","), [int(s) for s in args.seeds.split(",")]
-    out = Path(args.out)
+    out, refs_path = Path(args.out), Path(args.refs) / "refs.csv"
+    done = pd.read_csv(refs_path) if refs_path.is_file() else pd.DataFrame(
+        columns=["vehicle", "cycle"])
+    have = set(zip(done.vehicle, done.cycle, strict=True))
+    missing = {v: [d for d in days if (v, d) not in have] for v in vehicles}
     with worker_pool(args.jobs) as pool:
+        # a vehicle the --refs run did not cover gets bench_real's references here, kept there
+        references = [pool.submit(_refs, v, ds, problem_of("cs_real", v, []), real_fit_cycle([]))
+                      for v, ds in missing.items() if ds]
         futures = [pool.submit(_trained_and_scored, variant, v, s, out, days,
                                problem_of("cs_engine", v, [])["start_cost_kj"], args.episodes)
                    for s in seeds for v in vehicles for variant in args.variants.split(",")]
+        refs = kept_references(refs_path, done, references)
         cells = pd.DataFrame([r for f in futures for r in f.result()])
     runs.write_atomic(out / "cells.csv", cells.to_csv(index=False))  # whole or not at all
-    refs = pd.read_csv(Path(args.refs) / "refs.csv")
     dp = refs[refs.strategy == "dp"].set_index(["vehicle", "cycle"])[FUEL].rename("dp_fuel")
     aecms = refs[refs.strategy == "aecms_wltp"].merge(cells[["vehicle", "seed"]].drop_duplicates(),
                                                       on="vehicle")

@@ -12,6 +12,9 @@ experiment_name: cs_engine
 
 env:
   policy: aecms_engine
+  # Measured on validation data (the 8 validation days, Prius Prime, Yaris and Sonata, seeds
+  # 0-2, 30 episodes, RL minus A-ECMS on WLTP-C3, points of DP): 5 kJ +0.041, 10 kJ +0.175
+  # [+0.100, +0.255], 20 kJ -0.088 (scripts/results/study_cs_generator.txt).
   residual_engine_kj: 10.0
 
 train:
