@@ -41,6 +41,9 @@ VARIANTS = {
     # cs_engine's, in `base`)
     "engine_kj5": ["env.residual_engine_kj=5"],
     "engine_kj20": ["env.residual_engine_kj=20"],
+    # the residual within a SOC band of A-ECMS's reference: beyond it u may only push back
+    "soc_band01": ["env.residual_soc_band=0.01"],
+    "soc_band02": ["env.residual_soc_band=0.02"],
 }
 
 

@@ -171,6 +171,42 @@ def test_the_engine_policy_biases_a_ecms_for_or_against_the_engine_by_hand():
         np.testing.assert_array_equal(biased.traces[-1], applied[int(np.argmin(costs))])
 
 
+def test_the_engine_policys_soc_band_lets_u_only_push_the_charge_back():
+    """env.residual_soc_band: beyond the band around A-ECMS's reference (by hand: min_soc + 0.05
+    less the kinetic share, as `_hand_s`), u < 0 (the engine pulled on) counts as 0 above it and
+    u > 0 (held off) below it; inside it, or pushing back, u is taken as it is. The banded run
+    equals, step for step, an unbanded one given that u by hand."""
+    veh = resolve_vehicle("prius")
+    cyc = _head(241)
+    env_settings, reward_cfg = _cs_reward()
+    band, target = 0.01, veh.min_soc + 0.05
+    free = {**env_settings.config, "policy": "aecms_engine", "residual_engine_kj": 8.0}
+    banded = {**free, "residual_soc_band": band}
+
+    def shortfall(row):
+        kinetic_soc = KINETIC * 0.5 * veh.veh_kg * row[P.MPS_ACH] ** 2 / 3.6e6 / veh.ess_max_kwh
+        return target - kinetic_soc - row[P.SOC]
+
+    held = taken = 0
+    for init_soc, u in ((target + 0.015, -0.5), (target - 0.015, 0.5), (target + 0.015, 0.5)):
+        guarded, by_hand, unguarded = (PowerSplitEnv(veh, cyc, c, reward_cfg)
+                                       for c in (banded, free, free))
+        for env in (guarded, by_hand, unguarded):
+            env.reset(seed=0, options={"init_soc": init_soc})
+        for _ in range(1, len(cyc)):
+            gap = shortfall(by_hand.traces[-1])
+            pushes_away = (gap < -band and u < 0) or (gap > band and u > 0)
+            held += pushes_away
+            taken += not pushes_away
+            guarded.step(np.array([u]))
+            by_hand.step(np.array([0.0 if pushes_away else u]))
+            unguarded.step(np.array([u]))
+        np.testing.assert_array_equal(np.array(guarded.traces), np.array(by_hand.traces))
+        if u < 0:  # held back, the pull on the engine charges the battery less
+            assert guarded.traces[-1][P.SOC] < unguarded.traces[-1][P.SOC]
+    assert held > 20 and taken > 20  # the test meets both sides of the band's edge
+
+
 def test_it_never_reads_the_trace_beyond_the_shields_look_ahead():
     """Two cycles equal for their first 300 samples and apart after: the same actions until the
     shield's look-ahead (6 s) first sees the difference."""

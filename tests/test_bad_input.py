@@ -71,6 +71,10 @@ def test_bad_values_every_command(args, message, tmp_path):
     # numbers that must be non-negative or in a range
     (["train", "seed=-1"], "seed=-1: must be an integer from 0 to 2**63 - 1"),
     (["train", "env.cs_soc_margin=-0.1"], "env.cs_soc_margin=-0.1: must be a SOC share in [0, 1)"),
+    (["train", "experiment=cs_engine", "env.residual_soc_band=1.5"],
+     "env.residual_soc_band=1.5: must be a SOC distance in [0, 1) (0 = off)"),
+    (["train", "env.residual_soc_band=0.01"],
+     "env.residual_soc_band=0.01: applies to env.policy=aecms_engine (not direct); set it to 0"),
     (["train", "reward.soc_ref=2"], "reward.soc_ref=2: a SOC must lie in [0, 1]"),
     (["train", "agent.mc_samples=1"], "agent.mc_samples=1: must be an integer >= 2"),
     (["train", "agent.action_prior=5"], "agent.action_prior=5: must be an action in [-1, 1]"),

@@ -27,6 +27,10 @@ action_map: deadband
 policy: direct
 residual_s_range: 0.5
 residual_engine_kj: 10.0
+# aecms_engine: a SOC distance from A-ECMS's own reference (its soc_ref, lowered by the kinetic
+# share) beyond which u may only push the charge back: above it u < 0 (the engine pulled on,
+# charging) counts as 0, below it u > 0 (held off, draining) does. 0 = off.
+residual_soc_band: 0.0
 # Observation scaling: speeds / speed_scale_mps, acceleration / accel_scale_mps2; SOC is
 # mapped to [0, 1] over the vehicle's SOC window.
 speed_scale_mps: 40.0

@@ -255,13 +255,25 @@ class ActionMap:
         """The split action (through env.action_map) that the agent's u stands for: u itself
         (env.policy direct), or A-ECMS's argmin with its s corrected by u x
         env.residual_s_range (aecms_residual), or with running the engine charged u x
-        env.residual_engine_kj (aecms_engine)."""
+        env.residual_engine_kj (aecms_engine; within env.residual_soc_band of A-ECMS's SOC
+        reference, if set)."""
         if self.residual_candidates is None:
             return u
         correction = np.reshape(np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0),
                                 episodes.n_runs)
         switches = switch_charges_kj(episodes.reward.coeffs)
         if self.policy == "aecms_engine":
+            band = self.setup.env.residual_soc_band
+            if band:
+                # Beyond the band around A-ECMS's own SOC reference, the agent may only push
+                # the charge back toward it: above it no pull on the engine (u < 0 charges the
+                # battery), below it no hold-off (u > 0 drains it); there A-ECMS's feedback
+                # alone decides, so the agent's deviations from it stay bounded.
+                shortfall = episodes.soc_shortfall()
+                correction = np.where(shortfall < -band, np.maximum(correction, 0.0),
+                                      correction)
+                correction = np.where(shortfall > band, np.minimum(correction, 0.0),
+                                      correction)
             return self.greedy_actions(episodes, self.residual_candidates,
                                        episodes.equivalence(), *switches,
                                        on_kj=self.setup.env.residual_engine_kj * correction)

@@ -162,6 +162,13 @@ class EpisodeBatch:
         soc_ref, _, integral = self._reward_inputs(runs)
         return reward.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], integral)
 
+    def soc_shortfall(self) -> np.ndarray:
+        """Each run's SOC below the reward's reference (negative above it) at the step about to
+        be taken: the distance the equivalent-fuel feedback acts on."""
+        prev = np.array([self.traces[b][self.index[b]] for b in range(self.n_runs)])
+        soc_ref, _, _ = self._reward_inputs(np.arange(self.n_runs))
+        return self.reward.soc_shortfall(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH])
+
     def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance every run one step with the agent's actions u (through the action map's
         `split_actions` and `shares`); returns rewards, truncation flags, engine shares."""

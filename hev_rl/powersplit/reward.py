@@ -190,6 +190,21 @@ class Reward:
             reward = reward - c["a1"] * c["start_cost_kj"] * starts
         return reward
 
+    def soc_shortfall(self, soc: np.ndarray, soc_ref: np.ndarray | None = None,
+                      speed_mps: np.ndarray | float = 0.0) -> np.ndarray:
+        """The reference less the SOC (`equivalence`'s feedback acts on it): the trip line's
+        (soc_ref "trip", `soc_ref` at each step) or soc_ref, lowered by the kinetic share at
+        `speed_mps`."""
+        if self.trip:
+            if soc_ref is None:
+                raise HevRlError("reward.soc_ref=trip needs the trip's SOC reference of each step")
+            ref = np.asarray(soc_ref, dtype=np.float64)
+        else:
+            ref = self.coeffs["soc_ref"]
+        if self.kinetic_soc_per_mps2:
+            ref = ref - self.kinetic_soc_per_mps2 * np.square(speed_mps)
+        return ref - soc
+
     def equivalence(self, soc: np.ndarray, soc_ref: np.ndarray | None = None,
                     speed_mps: np.ndarray | float = 0.0,
                     soc_integral: np.ndarray | None = None) -> np.ndarray:
@@ -199,16 +214,8 @@ class Reward:
         `soc_integral` the integral of (reference - SOC) over the share of the trip driven so
         far (soc_integral > 0, which needs it)."""
         c = self.coeffs
-        if self.trip:
-            if soc_ref is None:
-                raise HevRlError("reward.soc_ref=trip needs the trip's SOC reference of each step")
-            ref = np.asarray(soc_ref, dtype=np.float64)
-        else:
-            ref = c["soc_ref"]
-        if self.kinetic_soc_per_mps2:
-            ref = ref - self.kinetic_soc_per_mps2 * np.square(speed_mps)
         s0 = c["equivalence_factor"] * c["equivalence_factor_scale"]
-        s = s0 + c["soc_feedback"] * (ref - soc) / self.soc_window
+        s = s0 + c["soc_feedback"] * self.soc_shortfall(soc, soc_ref, speed_mps) / self.soc_window
         if self.integral_gain:
             if soc_integral is None:
                 raise HevRlError("reward.soc_integral > 0 needs the integral of each run's SOC "

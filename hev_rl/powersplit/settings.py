@@ -49,6 +49,7 @@ class EnvSettings:
     policy: str
     residual_s_range: float  # aecms_residual: the largest correction of s
     residual_engine_kj: float  # aecms_engine: the largest bias on running the engine, kJ a step
+    residual_soc_band: float  # aecms_engine: beyond it, u may only push the SOC back (0 = off)
     cs_soc_margin: float
     init_soc: Any            # None (FASTSim's start), "cs" or a SOC: resolved with the vehicle
     speed_scale_mps: float
@@ -74,7 +75,7 @@ class EnvSettings:
         mode = shield_mode(cfg["shield"])
         if cfg["policy"] not in POLICIES:
             raise HevRlError(f"env.policy={cfg['policy']!r}: allowed {', '.join(POLICIES)}")
-        span = engine_kj = 0.0
+        span = engine_kj = band = 0.0
         if cfg["policy"] in RESIDUAL_POLICIES:
             if cfg["action_map"] != "engine_kw":
                 raise HevRlError(f"env.policy={cfg['policy']} takes A-ECMS's argmin of the "
@@ -88,6 +89,11 @@ class EnvSettings:
             engine_kj = _number("residual_engine_kj", cfg.get("residual_engine_kj"), 0.0,
                                 float("inf"), "must be a number > 0 (the largest bias on "
                                 "running the engine, kJ a step)", low_open=True)
+            band = _number("residual_soc_band", cfg.get("residual_soc_band", 0.0), 0.0, 1.0,
+                           "must be a SOC distance in [0, 1) (0 = off)")
+        elif cfg.get("residual_soc_band", 0.0):
+            raise HevRlError(f"env.residual_soc_band={cfg['residual_soc_band']!r}: applies to "
+                             f"env.policy=aecms_engine (not {cfg['policy']}); set it to 0")
         ahead_s = cfg["shield_ahead_s"]
         if isinstance(ahead_s, bool) or not isinstance(ahead_s, (int, float)) or ahead_s < 0:
             raise HevRlError(f"env.shield_ahead_s={ahead_s!r}: must be a number of seconds >= 0")
@@ -115,7 +121,7 @@ class EnvSettings:
         if shifting:
             mode |= P.ENGINE_KW
         return cls(observation, cfg["action_map"], float(cfg["a_max"]), cfg["shield"], mode,
-                   float(ahead_s), float(eff_share), cfg["policy"], span, engine_kj,
+                   float(ahead_s), float(eff_share), cfg["policy"], span, engine_kj, band,
                    float(margin),
                    cfg["init_soc"], float(cfg["speed_scale_mps"]),
                    float(cfg["accel_scale_mps2"]), shifting, on_s, dict(cfg))
