@@ -16,6 +16,9 @@ env:
   # 0-2, 30 episodes, RL minus A-ECMS on WLTP-C3, points of DP): 5 kJ +0.041, 10 kJ +0.175
   # [+0.100, +0.255], 20 kJ -0.088 (scripts/results/study_cs_generator.txt).
   residual_engine_kj: 10.0
+  # Off: the same validation cells, a band of 0.01 ties A-ECMS's fuel (+0.010) and ends beyond
+  # 0.02 of the start on 3 of 72 cells against 11 without; 0.02: +0.091, 9 cells.
+  residual_soc_band: 0.0
 
 train:
   # Chosen on validation data (the 8 validation days, Prius Prime and Yaris, seeds 0-2, RL
