@@ -158,15 +158,20 @@ class EpisodeBatch:
         runs = np.arange(self.n_runs) if runs is None else np.asarray(runs)
         if runs.size == 0:  # a config with no runs in this pass (a grid extended for others)
             return np.empty(0)
-        prev = np.array([self.traces[b][self.index[b]] for b in runs])
+        prev = self._start_rows(runs)
         soc_ref, _, integral = self._reward_inputs(runs)
         return reward.equivalence(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH], integral)
+
+    def _start_rows(self, runs: np.ndarray) -> np.ndarray:
+        """The rows the runs `runs` take their next step from."""
+        return np.array([self.traces[b][self.index[b]] for b in runs])
 
     def soc_shortfall(self) -> np.ndarray:
         """Each run's SOC below the reward's reference (negative above it) at the step about to
         be taken: the distance the equivalent-fuel feedback acts on."""
-        prev = np.array([self.traces[b][self.index[b]] for b in range(self.n_runs)])
-        soc_ref, _, _ = self._reward_inputs(np.arange(self.n_runs))
+        runs = np.arange(self.n_runs)
+        prev = self._start_rows(runs)
+        soc_ref, _, _ = self._reward_inputs(runs)
         return self.reward.soc_shortfall(prev[:, P.SOC], soc_ref, prev[:, P.MPS_ACH])
 
     def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
