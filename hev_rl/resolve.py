@@ -113,9 +113,38 @@ def aecms_preset(trip: bool, settings: Mapping[str, Any] | None = None,
     from hev_rl.config import compose
 
     cfg = compose("train", [f"experiment={'trip' if trip else 'cs'}", *overrides])
+    reward = OmegaConf.to_container(cfg.reward, resolve=True)
+    # the settings carry the variants (`reward_aecms_settings`); the reward's own copy is no
+    # part of the problem, and left out of it the calibrations cached before it existed hold
+    reward.pop("aecms_variants", None)
     return Preset(bool(trip), env_settings(OmegaConf.to_container(cfg.env, resolve=True)),
-                  OmegaConf.to_container(cfg.reward, resolve=True),
-                  dict(settings or aecms_settings()))
+                  reward, dict(settings or aecms_settings()))
+
+
+def reward_aecms_settings(reward_cfg: Mapping[str, Any]) -> dict[str, Any] | None:
+    """conf/optimal.yaml's `aecms` settings with what an equivalence_factor=aecms reward names
+    in place of theirs: its aecms_fit_cycle, and its aecms_variants' keys over aecms.variants'
+    (e.g. experiment=cs_real's windows of training days); None where it names neither."""
+    fit_cycle, variants = reward_cfg.get("aecms_fit_cycle"), reward_cfg.get("aecms_variants")
+    if not fit_cycle and not variants:
+        return None
+    settings = aecms_settings()
+    if fit_cycle:
+        settings["fit_cycle"] = str(fit_cycle)
+    if variants:
+        from hev_rl.conf_files import load_group_config
+
+        if not isinstance(variants, Mapping):
+            raise HevRlError(f"reward.aecms_variants={variants!r}: must be a mapping of "
+                             "aecms.variants or train.cycle_augment keys, or null")
+        augment = load_group_config("train", "default").cycle_augment
+        allowed = set(settings["variants"]) | set(augment) - {"enabled"}
+        unknown = sorted(set(variants) - allowed)
+        if unknown:
+            raise HevRlError(f"reward.aecms_variants: unknown key(s) {unknown}; allowed: "
+                             f"{sorted(allowed)}")
+        settings["variants"] = {**settings["variants"], **variants}
+    return settings
 
 
 def aecms_fit_cycle(preset: Preset) -> Cycle:
@@ -202,10 +231,8 @@ def resolve_reward(veh: Vehicle, cyc: Cycle, reward_cfg: Mapping[str, Any] | Non
                              "calibration: it needs reward.soc_ref=cs")
         # A-ECMS calibrated on the problem this reward poses: its start's price and whether the
         # engine may charge the battery (the rest of experiment=cs as it is), on the fit cycle
-        # the reward names (real days: experiment=cs_real), else conf/optimal.yaml's
-        fit_cycle = cfg.get("aecms_fit_cycle")
-        settings = {**aecms_settings(), "fit_cycle": str(fit_cycle)} if fit_cycle else None
-        calib = aecms_calibration(veh, trip=False, settings=settings, overrides=(
+        # and variants the reward names (real days: experiment=cs_real), else conf/optimal.yaml's
+        calib = aecms_calibration(veh, trip=False, settings=reward_aecms_settings(cfg), overrides=(
             f"reward.start_cost_kj={float(cfg.get('start_cost_kj', 0.0))}",
             f"env.load_shifting={bool(env.load_shifting)}"))
         cfg.update(equivalence_factor=calib.equivalence_factor, equivalence_factor_scale=1.0,

@@ -12,8 +12,9 @@ days (with A-ECMS, whose split it biases, calibrated on training days) into --ou
 `experiment=cs_engine` trained on WLTP-C3: the runs under --wltp-out are reused where they have
 a final checkpoint (bench_cs's), else trained there. Per (vehicle, day): DP, ECMS (s bisected on
 the day it drives), A-ECMS calibrated on WLTP-C3 (`aecms_wltp`) and on the training days
-(`aecms_real`, cs_real's reward.aecms_fit_cycle), and the rule; kept in --out/refs.csv as each
-vehicle's references end, and reused by a later call with the same --out.
+(`aecms_real`, as cs_real's reward calibrates it: `real_aecms_settings`), and the rule; kept in
+--out/refs.csv as each vehicle's references end, and reused by a later call with the same
+--out.
 
 Scored as bench_cs scores: the scored fuel (SOC-corrected fuel + starts at their price) as a
 share of DP's. Prints one line per (day, strategy): the mean share over vehicles and seeds; the
@@ -53,22 +54,27 @@ def _evaluate(row: dict, days: list[str], start_cost_kj: float, label: str) -> l
     return [{**r, "strategy": label} for r in rows]
 
 
-def real_fit_cycle(overrides: list[str]) -> str:
-    """The training days A-ECMS is calibrated on in experiment=cs_real."""
+def real_aecms_settings(overrides: list[str]) -> dict:
+    """The A-ECMS settings experiment=cs_real calibrates on (its reward's aecms_fit_cycle, the
+    training days, and aecms_variants, windows of training days, over conf/optimal.yaml's)."""
+    from omegaconf import OmegaConf
+
     from hev_rl.config import compose
+    from hev_rl.resolve import reward_aecms_settings
 
-    return str(compose("train", ["experiment=cs_real", *overrides]).reward.aecms_fit_cycle)
+    reward = compose("train", ["experiment=cs_real", *overrides]).reward
+    return reward_aecms_settings(OmegaConf.to_container(reward, resolve=True))
 
 
-def _refs(vehicle: str, days: list[str], problem: dict, fit_cycle: str) -> list[dict]:
+def _refs(vehicle: str, days: list[str], problem: dict, real_settings: dict) -> list[dict]:
     """bench_cs's references (its A-ECMS calibrated on WLTP-C3) and A-ECMS calibrated on the
     training days, in one process."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from hev_rl.resolve import aecms_controller, aecms_settings, resolve_cycle
+    from hev_rl.resolve import aecms_controller, resolve_cycle
 
     rows = [{**r, "strategy": "aecms_wltp" if r["strategy"] == "aecms" else r["strategy"]}
             for r in _references(vehicle, days, problem)]
-    aecms = aecms_controller(vehicle, False, {**aecms_settings(), "fit_cycle": fit_cycle},
+    aecms = aecms_controller(vehicle, False, real_settings,
                              overrides=problem["aecms_overrides"])
     for day in days:
         res = aecms.drive(resolve_cycle(day), problem["init_soc"])
@@ -140,7 +146,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     vehicles, seeds = args.vehicles.split(","), [int(s) for s in args.seeds.split(",")]
     days = split_days(args.days)
-    fit_cycle = real_fit_cycle(args.overrides)
+    real_settings = real_aecms_settings(args.overrides)
 
     began = time.perf_counter()
     problems = {v: problem_of("cs_real", v, args.overrides) for v in vehicles}
@@ -154,7 +160,7 @@ def main() -> None:
             columns=["vehicle", "cycle"])
         have = set(zip(done.vehicle, done.cycle, strict=True))
         references = [pool.submit(_refs, v, [d for d in days if (v, d) not in have],
-                                  problems[v], fit_cycle)
+                                  problems[v], real_settings)
                       for v in vehicles if any((v, d) not in have for d in days)]
         evaluations = [pool.submit(_evaluate, f.result(), days, problems[v]["start_cost_kj"],
                                    label) for label, v, f in jobs]

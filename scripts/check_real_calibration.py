@@ -3,7 +3,7 @@ split: which calibration costs more, and how each ends (issue 38). No DP, no age
 
     python scripts/check_real_calibration.py [--vehicles rav4,cmax_hev] [--days validation]
 
-Both controllers are bench_real's (`aecms_real`: experiment=cs_real's reward.aecms_fit_cycle;
+Both controllers are bench_real's (`aecms_real`: as experiment=cs_real's reward calibrates it;
 `aecms_wltp`: bench_cs's), from the charge-sustaining start, with 30 kJ a start. Prints each
 calibration's record (s0, SOC feedback, the fit's end SOC, its variants' fuel ratio), then per day
 the scored fuel and end SOC of each, and the ratio of the summed scored fuel (real / WLTP-C3).
@@ -16,7 +16,7 @@ import argparse
 import os
 
 from bench_cs import metrics_of, problem_of
-from bench_real import real_fit_cycle
+from bench_real import real_aecms_settings
 
 
 def main() -> None:
@@ -25,15 +25,15 @@ def main() -> None:
     parser.add_argument("--days", default="validation", help="a split of conf/real_split.yaml")
     args = parser.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from hev_rl.resolve import aecms_controller, aecms_settings, resolve_cycle
+    from hev_rl.resolve import aecms_controller, resolve_cycle
     from hev_rl.sim.real import split_days
 
-    fit_cycle = real_fit_cycle([])
+    real_settings = real_aecms_settings([])
     for vehicle in args.vehicles.split(","):
         problem = problem_of("cs_real", vehicle, [])
         controllers = {
             "wltp": aecms_controller(vehicle, False, overrides=problem["aecms_overrides"]),
-            "real": aecms_controller(vehicle, False, {**aecms_settings(), "fit_cycle": fit_cycle},
+            "real": aecms_controller(vehicle, False, real_settings,
                                      overrides=problem["aecms_overrides"]),
         }
         for name, aecms in controllers.items():

@@ -29,7 +29,7 @@ from pathlib import Path
 import pandas as pd
 from _bench import evaluate_final, kept_references, train_timed, worker_pool
 from bench_cs import FUEL, metrics_of, paired_bootstrap, problem_of
-from bench_real import _refs, real_fit_cycle
+from bench_real import _refs, real_aecms_settings
 
 VARIANTS = {
     "base": [],
@@ -94,7 +94,8 @@ def main() -> None:
     missing = {v: [d for d in days if (v, d) not in have] for v in vehicles}
     with worker_pool(args.jobs) as pool:
         # a vehicle the --refs run did not cover gets bench_real's references here, kept there
-        references = [pool.submit(_refs, v, ds, problem_of("cs_real", v, []), real_fit_cycle([]))
+        references = [pool.submit(_refs, v, ds, problem_of("cs_real", v, []),
+                                  real_aecms_settings([]))
                       for v, ds in missing.items() if ds]
         futures = [pool.submit(_trained_and_scored, variant, v, s, out, days,
                                problem_of("cs_engine", v, [])["start_cost_kj"], args.episodes)

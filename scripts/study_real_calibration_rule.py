@@ -3,6 +3,7 @@ within the tolerance (the library's, `aecms._least_within_tolerance`), or the me
 (a study, issue 38). Validation days only; nothing here changes the library.
 
     python scripts/study_real_calibration_rule.py [--vehicles yaris,prius_two,cmax_hev,rav4]
+        [--variants real_mean,real_days]
 
 On the training days the four small-battery HEVs' calibrations could not hold all nine
 calibration cycles (the joined fit days and eight crops) within 0.02 (worst 0.0268-0.0363, the
@@ -11,7 +12,9 @@ WLTP-C3 calibrations (scripts/results/check_real_calibration.txt). Here each is 
 on the same training days with the rule on the mean |end SOC - start| over the calibration
 cycles (same tolerance, same widening where none holds), in a cache of its own, and driven on
 the validation days beside the library's real-day and WLTP-C3 calibrations (read from the
-cache). Prints each calibration's record and, per calibration, the summed scored fuel / the
+cache). `--variants real_days` calibrates on the same fit days with the library's rule, its
+eight variants drawn from the training days as experiment=cs_real draws its episodes (a day,
+a window from a stop to a stop of 20-40 min) instead of crops of the fit days. Prints each calibration's record and, per calibration, the summed scored fuel / the
 WLTP-C3 one's and the days ending beyond 0.02.
 """
 
@@ -25,7 +28,7 @@ from typing import Any
 
 import numpy as np
 from bench_cs import metrics_of, problem_of
-from bench_real import real_fit_cycle
+from bench_real import real_aecms_settings
 
 
 def mean_rule(library_rule: Callable) -> Callable:
@@ -40,39 +43,60 @@ def mean_rule(library_rule: Callable) -> Callable:
     return rule
 
 
+def with_mean_rule(make: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """`make(*args, **kwargs)` (an A-ECMS controller) calibrated with `mean_rule`, in a cache
+    of its own."""
+    from hev_rl.controllers import aecms as A
+
+    library_rule, cache = A._least_within_tolerance, os.environ.get("HEV_RL_CACHE")
+    with tempfile.TemporaryDirectory() as scratch:
+        os.environ["HEV_RL_CACHE"] = scratch
+        A._least_within_tolerance = mean_rule(library_rule)
+        A._CALIBRATIONS.clear()
+        try:
+            return make(*args, **kwargs)
+        finally:
+            A._least_within_tolerance = library_rule
+            A._CALIBRATIONS.clear()
+            if cache is None:
+                os.environ.pop("HEV_RL_CACHE")
+            else:
+                os.environ["HEV_RL_CACHE"] = cache
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vehicles", default="yaris,prius_two,cmax_hev,rav4")
+    parser.add_argument("--variants", default="real_mean",
+                        help="beside wltp and real, of: real_mean (the rule on the mean |dSOC|), "
+                             "real_days (the calibration cycles' variants drawn from the training "
+                             "days as experiment=cs_real's episodes are, instead of crops of the "
+                             "two fit days)")
     args = parser.parse_args()
+    variants = args.variants.split(",")
+    unknown = sorted(set(variants) - {"real_mean", "real_days"})
+    if unknown:
+        parser.error(f"--variants: unknown {', '.join(unknown)}; allowed real_mean, real_days")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from hev_rl.controllers import aecms as A
     from hev_rl.resolve import aecms_controller, aecms_settings, resolve_cycle
     from hev_rl.sim.real import split_days
 
-    fit_cycle = real_fit_cycle([])
+    real_days = real_aecms_settings([])
     days = split_days("validation")
     for vehicle in args.vehicles.split(","):
         problem = problem_of("cs_real", vehicle, [])
-        real = {**aecms_settings(), "fit_cycle": fit_cycle}
+        # the library's before cs_real named its variants: crops of the two fit days
+        real = {**aecms_settings(), "fit_cycle": real_days["fit_cycle"]}
         controllers = {
             "wltp": aecms_controller(vehicle, False, overrides=problem["aecms_overrides"]),
             "real": aecms_controller(vehicle, False, real, overrides=problem["aecms_overrides"]),
         }
-        library_rule, cache = A._least_within_tolerance, os.environ.get("HEV_RL_CACHE")
-        with tempfile.TemporaryDirectory() as scratch:
-            os.environ["HEV_RL_CACHE"] = scratch
-            A._least_within_tolerance = mean_rule(library_rule)
-            A._CALIBRATIONS.clear()
-            try:
-                controllers["real_mean"] = aecms_controller(vehicle, False, real,
-                                                            overrides=problem["aecms_overrides"])
-            finally:
-                A._least_within_tolerance = library_rule
-                A._CALIBRATIONS.clear()
-                if cache is None:
-                    os.environ.pop("HEV_RL_CACHE")
-                else:
-                    os.environ["HEV_RL_CACHE"] = cache
+        if "real_days" in variants:
+            controllers["real_days"] = aecms_controller(
+                vehicle, False, real_days, overrides=problem["aecms_overrides"])
+        if "real_mean" in variants:
+            controllers["real_mean"] = with_mean_rule(
+                aecms_controller, vehicle, False, real, overrides=problem["aecms_overrides"])
         total, off = dict.fromkeys(controllers, 0.0), dict.fromkeys(controllers, 0)
         for name, aecms in controllers.items():
             c = aecms.calibration

@@ -76,6 +76,8 @@ def test_bad_values_every_command(args, message, tmp_path):
     (["train", "env.residual_soc_band=0.01"],
      "env.residual_soc_band=0.01: applies to env.policy=aecms_engine (not direct); set it to 0"),
     (["train", "reward.soc_ref=2"], "reward.soc_ref=2: a SOC must lie in [0, 1]"),
+    (["train", "experiment=cs_engine", "reward.aecms_variants=3"],
+     "reward.aecms_variants=3: must be a mapping of aecms.variants or train.cycle_augment keys"),
     (["train", "agent.mc_samples=1"], "agent.mc_samples=1: must be an integer >= 2"),
     (["train", "agent.action_prior=5"], "agent.action_prior=5: must be an action in [-1, 1]"),
     (["train", "agent.noise.ou_theta=-1"], "agent.noise.ou_theta=-1: must be a number >= 0"),

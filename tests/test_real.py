@@ -294,22 +294,72 @@ def test_the_real_preset_trains_on_windows_of_training_days_and_evaluates_on_a_v
     assert parts and set(parts) <= set(train_days)
 
 
-def test_the_rewards_aecms_fit_cycle_is_the_cycle_a_ecms_is_calibrated_on(monkeypatch):
+def test_the_real_presets_a_ecms_is_calibrated_on_windows_of_training_days_as_its_episodes_are():
+    from omegaconf import OmegaConf
+
+    from hev_rl.config import compose
+    from hev_rl.controllers.aecms import calibration_cycles
+    from hev_rl.resolve import aecms_settings, resolve_cycle, reward_aecms_settings
+
+    cfg = compose("train", ["experiment=cs_real"])
+    settings = reward_aecms_settings(OmegaConf.to_container(cfg.reward, resolve=True))
+    library = aecms_settings()
+    assert settings["fit_cycle"] == cfg.reward.aecms_fit_cycle
+    # the keys it names replace the library's; the rest (count, seed) are the library's
+    assert settings["variants"] == {**library["variants"], "days": "train",
+                                    "stop_crop_s": list(cfg.train.cycle_augment.stop_crop_s),
+                                    "crop_min_fraction": 1.0}
+    assert {k: v for k, v in settings.items() if k != "variants"} == {
+        **{k: v for k, v in library.items() if k != "variants"},
+        "fit_cycle": settings["fit_cycle"]}
+    fit = resolve_cycle(settings["fit_cycle"])
+    cycles = calibration_cycles(fit, settings)
+    assert len(cycles) == 1 + library["variants"]["count"] and cycles[0] is fit
+    train_days = real.split_days("train")
+    min_s = float(cfg.train.cycle_augment.stop_crop_s[0])
+    days = set()
+    for cyc in cycles[1:]:
+        day = cyc.name.split("[")[0]  # a crop of the joined fit days would not be a day's name
+        assert day in train_days
+        days.add(day)
+        assert cyc.speed_mps[0] == 0.0 and cyc.speed_mps[-1] == 0.0
+        assert cyc.duration_s >= min_s or cyc.duration_s == resolve_cycle(day).duration_s
+    assert len(days) > 2  # more of the training days than the two fit days
+    # the same cycles every call (seeded)
+    again = calibration_cycles(fit, settings)
+    assert [c.name for c in again] == [c.name for c in cycles]
+
+
+def test_reward_aecms_variants_refuses_a_key_that_names_no_setting():
+    from hev_rl.resolve import reward_aecms_settings
+
+    assert reward_aecms_settings({"aecms_fit_cycle": None, "aecms_variants": None}) is None
+    with pytest.raises(HevRlError, match=r"reward.aecms_variants: unknown key\(s\) \['counts'\]"):
+        reward_aecms_settings({"aecms_variants": {"counts": 3}})
+
+
+def test_the_rewards_aecms_fit_cycle_and_variants_are_what_a_ecms_is_calibrated_on(monkeypatch):
     import hev_rl.resolve as resolve
 
     seen = {}
 
     def calibrated(veh, trip, settings=None, overrides=()):
-        seen["fit_cycle"] = (settings or resolve.aecms_settings())["fit_cycle"]
+        settings = settings or resolve.aecms_settings()
+        seen["fit_cycle"], seen["variants"] = settings["fit_cycle"], settings["variants"]
         raise RuntimeError("calibrated")
 
     monkeypatch.setattr(resolve, "aecms_calibration", calibrated)
     veh = resolve.resolve_vehicle("prius")
     env = resolve.env_settings({"init_soc": "cs"})
-    for fit, expected in ((None, resolve.aecms_settings()["fit_cycle"]),
-                          ("cmap/4109114_1/2007-05-19", "cmap/4109114_1/2007-05-19")):
+    library = resolve.aecms_settings()
+    windows = {"days": "train", "stop_crop_s": [1200, 2400], "crop_min_fraction": 1.0}
+    for fit, variants, expected, expected_variants in (
+            (None, None, library["fit_cycle"], library["variants"]),
+            ("cmap/4109114_1/2007-05-19", None, "cmap/4109114_1/2007-05-19", library["variants"]),
+            (None, windows, library["fit_cycle"], {**library["variants"], **windows})):
         with pytest.raises(RuntimeError, match="calibrated"):
             resolve.resolve_reward(veh, real_cycle("tsdc/42648"),
                                    {"type": "equivalent_fuel", "equivalence_factor": "aecms",
-                                    "aecms_fit_cycle": fit}, env, 0.3)
+                                    "aecms_fit_cycle": fit, "aecms_variants": variants}, env, 0.3)
         assert seen["fit_cycle"] == expected
+        assert seen["variants"] == expected_variants

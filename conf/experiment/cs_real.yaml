@@ -18,6 +18,15 @@ reward:
   # with seed 0 among the training days of at most 1 h until they held WLTP-C3's 1800 s (3035 s,
   # 39 km): its cost, ~1.7 x a calibration on WLTP-C3, grows with the fit cycle's length.
   aecms_fit_cycle: cmap/4109114_1/2007-05-19+cmap/4108468_1/2007-06-26
+  # Its eight other calibration cycles drawn as this preset's episodes are (a training day, a
+  # window from a stop to a stop), not crops of the two fit days. A-ECMS alone on the 8
+  # validation days, 10 vehicles: scored fuel +0.09 % on the mean (-0.59 % C-MAX HEV to +0.46 %
+  # Yaris), days ending beyond 0.02 of the start 0 of 80 against 10
+  # (scripts/results/study_real_calibration_rule.txt).
+  aecms_variants:
+    days: ${train.cycle_augment.days}
+    stop_crop_s: ${train.cycle_augment.stop_crop_s}
+    crop_min_fraction: 1.0
 
 train:
   cycle_augment:

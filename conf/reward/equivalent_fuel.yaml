@@ -77,3 +77,7 @@ stop_weight: 0.0
 # With equivalence_factor=aecms: the cycle A-ECMS is calibrated on (a name as cycle= takes it,
 # e.g. a trip of real days); null is conf/optimal.yaml's aecms.fit_cycle (WLTP-C3).
 aecms_fit_cycle: null
+# With equivalence_factor=aecms: the calibration's cycles besides the fit cycle, keys of
+# conf/optimal.yaml's aecms.variants (count, seed) or of train.cycle_augment that replace its
+# (experiment=cs_real: windows of training days, as its episodes are drawn); null keeps them.
+aecms_variants: null
