@@ -14,7 +14,9 @@ cycles (same tolerance, same widening where none holds), in a cache of its own, 
 the validation days beside the library's real-day and WLTP-C3 calibrations (read from the
 cache). `--variants real_days` calibrates on the same fit days with the library's rule, its
 eight variants drawn from the training days as experiment=cs_real draws its episodes (a day,
-a window from a stop to a stop of 20-40 min) instead of crops of the fit days. Prints each calibration's record and, per calibration, the summed scored fuel / the
+a window from a stop to a stop of 20-40 min) instead of crops of the fit days: adopted in
+ef96a82 (experiment=cs_real's reward.aecms_variants), so `real` here is the library's rule on the
+crops it replaced. Prints each calibration's record and, per calibration, the summed scored fuel / the
 WLTP-C3 one's and the days ending beyond 0.02.
 """
 
