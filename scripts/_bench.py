@@ -59,10 +59,13 @@ def preset(experiment: str) -> list[str]:
 
 
 def train_timed(experiment: str, vehicle: str, seed: int, out: Path,
-                overrides: list[str]) -> dict:
+                overrides: list[str], eval_last_only: bool = False) -> dict:
     """`hev-rl train experiment=... vehicle=... seed=...` into out/runs/<vehicle>_s<seed>, with
     its wall time and this process's CPU time: what the training costs on one core, whatever
-    else the machine runs meanwhile (wall time on a shared machine is not)."""
+    else the machine runs meanwhile (wall time on a shared machine is not). `eval_last_only`:
+    the learning curve evaluated after the last episode only (train.eval_every_episodes = the
+    episode count), for a benchmark that scores the final policy itself: the training is the
+    same to the bit, 0.85 x the CPU on experiment=cs_real (scripts/bench_eval_cost.py)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from hev_rl.config import compose
     from hev_rl.train import train
@@ -80,6 +83,8 @@ def train_timed(experiment: str, vehicle: str, seed: int, out: Path,
         shutil.rmtree(run_dir)
     cfg = compose("train", [*preset(experiment), f"vehicle={vehicle}", f"seed={seed}",
                             "train.progress=false", f"run_dir={run_dir}", *overrides])
+    if eval_last_only:
+        cfg.train.eval_every_episodes = int(cfg.train.episodes)
     began, began_cpu = time.perf_counter(), time.process_time()
     train(cfg)
     return _row(vehicle, seed, run_dir, time.perf_counter() - began,

@@ -14,7 +14,9 @@ a final checkpoint (bench_cs's), else trained there. Per (vehicle, day): DP, ECM
 the day it drives), A-ECMS calibrated on WLTP-C3 (`aecms_wltp`) and on the training days
 (`aecms_real`, as cs_real's reward calibrates it: `real_aecms_settings`), and the rule; kept in
 --out/refs.csv as each vehicle's references end, and reused by a later call with the same
---out.
+--out. The references are queued first (the longest jobs), then the trainings, which are
+evaluated after their last episode only (the benchmark scores the final policies itself; the
+same training to the bit, scripts/bench_eval_cost.py), then the scoring of each final policy.
 
 Scored as bench_cs scores: the scored fuel (SOC-corrected fuel + starts at their price) as a
 share of DP's. Prints one line per (day, strategy): the mean share over vehicles and seeds; the
@@ -151,20 +153,27 @@ def main() -> None:
     began = time.perf_counter()
     problems = {v: problem_of("cs_real", v, args.overrides) for v in vehicles}
     with worker_pool(args.jobs) as pool:
-        jobs = [(label, v, pool.submit(train_timed, experiment, v, s, folder, args.overrides))
-                for s in seeds for v in vehicles
-                for label, experiment, folder in (("rl_real", "cs_real", out),
-                                                  ("rl_wltp", "cs_engine", wltp_out))]
         refs_path = out / "refs.csv"
         done = pd.read_csv(refs_path) if refs_path.is_file() else pd.DataFrame(
             columns=["vehicle", "cycle"])
         have = set(zip(done.vehicle, done.cycle, strict=True))
+        # The references first: a vehicle's are one job of up to ~10 min of CPU (DP on every
+        # day), the longest in the queue, so that none is left running alone at the end; the
+        # evaluations, queued last, take ~20 s each.
         references = [pool.submit(_refs, v, [d for d in days if (v, d) not in have],
                                   problems[v], real_settings)
                       for v in vehicles if any((v, d) not in have for d in days)]
+        # the benchmark scores each final policy itself: no learning curve (the same training
+        # to the bit, 0.85 x its CPU)
+        jobs = [(label, v, pool.submit(train_timed, experiment, v, s, folder, args.overrides,
+                                       eval_last_only=True))
+                for s in seeds for v in vehicles
+                for label, experiment, folder in (("rl_real", "cs_real", out),
+                                                  ("rl_wltp", "cs_engine", wltp_out))]
+        # kept for a later call as each vehicle's end (the trainings run meanwhile)
+        refs = kept_references(refs_path, done, references)
         evaluations = [pool.submit(_evaluate, f.result(), days, problems[v]["start_cost_kj"],
                                    label) for label, v, f in jobs]
-        refs = kept_references(refs_path, done, references)  # kept for a later call
         refs = refs[refs.vehicle.isin(vehicles) & refs.cycle.isin(days)]
         cells = pd.DataFrame([r for f in evaluations for r in f.result()])
     result = judge(cells, refs)

@@ -311,3 +311,28 @@ def test_episodes_left_unevaluated_train_exactly_as_evaluated_ones(minute_cycle,
     pd.testing.assert_frame_equal(sparse.loc[1:], full.loc[1:])
     pd.testing.assert_frame_equal(sparse[["train_return", "env_steps", "updates"]],
                                   full[["train_return", "env_steps", "updates"]])
+
+
+def test_a_benchmark_training_evaluated_last_only_is_the_same_training(minute_cycle, tmp_path,
+                                                                       no_figures):
+    """scripts/_bench.py's train_timed(eval_last_only=True), as scripts/bench_real.py trains:
+    only the last episode is evaluated, and the final checkpoint's agent equals that of the same
+    training evaluated after every episode, to the bit."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+    try:
+        from _bench import train_timed
+    finally:
+        sys.path.pop(0)
+    overrides = [o for o in quick(minute_cycle, tmp_path, "train.episodes=3")
+                 if not o.startswith("run_dir=")]
+    rows = {last: train_timed("default", "prius", 0, tmp_path / str(last), overrides,
+                              eval_last_only=last) for last in (False, True)}
+    sparse, full = (metrics(Path(rows[last]["run_dir"])) for last in (True, False))
+    assert sparse.total_kwh.isna().tolist() == [True, True, False]
+    assert full.total_kwh.notna().all()
+    pd.testing.assert_frame_equal(sparse.iloc[2:], full.iloc[2:])
+    for key, value in final_agent(Path(rows[False]["run_dir"])).items():
+        if isinstance(value, dict):
+            other = final_agent(Path(rows[True]["run_dir"]))[key]
+            assert all(torch.equal(v, other[k]) for k, v in value.items()
+                       if isinstance(v, torch.Tensor)), key
