@@ -29,6 +29,12 @@ reward:
     crop_min_fraction: 1.0
 
 train:
+  # Chosen on the validation days (Prius Prime, Yaris, Sonata, seeds 0-2, 72 cells; RL minus
+  # this preset's A-ECMS, points of DP): 10 episodes +0.118 [+0.014, +0.232], 15 +0.161
+  # [+0.058, +0.270], 20 +0.139 [+0.058, +0.221], 30 (cs_engine's, inherited until 2026-12-25)
+  # +0.047 [-0.044, +0.137]; 15 minus 30 +0.114 [+0.020, +0.205]. Half the CPU of 30
+  # (scripts/results/bench_real_validation.txt).
+  episodes: 15
   cycle_augment:
     enabled: true
     # each episode one training day, cut to a window from a stop to a stop of 20-40 min (a whole
