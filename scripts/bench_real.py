@@ -74,10 +74,13 @@ def _refs(vehicle: str, days: list[str], problem: dict, real_settings: dict) -> 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from hev_rl.resolve import aecms_controller, resolve_cycle
 
-    rows = [{**r, "strategy": "aecms_wltp" if r["strategy"] == "aecms" else r["strategy"]}
-            for r in _references(vehicle, days, problem)]
+    # calibrated (or read from the cache) before the references' DP: from an empty cache, the
+    # vehicle's cs_real trainings, queued behind this job, then read it instead of calibrating
+    # it again beside it
     aecms = aecms_controller(vehicle, False, real_settings,
                              overrides=problem["aecms_overrides"])
+    rows = [{**r, "strategy": "aecms_wltp" if r["strategy"] == "aecms" else r["strategy"]}
+            for r in _references(vehicle, days, problem)]
     for day in days:
         res = aecms.drive(resolve_cycle(day), problem["init_soc"])
         rows.append({"vehicle": vehicle, "cycle": day, "strategy": "aecms_real",
