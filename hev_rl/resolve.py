@@ -114,23 +114,34 @@ def aecms_preset(trip: bool, settings: Mapping[str, Any] | None = None,
 
     cfg = compose("train", [f"experiment={'trip' if trip else 'cs'}", *overrides])
     reward = OmegaConf.to_container(cfg.reward, resolve=True)
-    # the settings carry the variants (`reward_aecms_settings`); the reward's own copy is no
-    # part of the problem, and left out of it the calibrations cached before it existed hold
+    # the settings carry the variants and the kinetic grid (`reward_aecms_settings`); the
+    # reward's own copies are no part of the problem
     reward.pop("aecms_variants", None)
+    reward.pop("aecms_soc_ref_kinetic_grid", None)
     return Preset(bool(trip), env_settings(OmegaConf.to_container(cfg.env, resolve=True)),
                   reward, dict(settings or aecms_settings()))
 
 
 def reward_aecms_settings(reward_cfg: Mapping[str, Any]) -> dict[str, Any] | None:
     """conf/optimal.yaml's `aecms` settings with what an equivalence_factor=aecms reward names
-    in place of theirs: its aecms_fit_cycle, and its aecms_variants' keys over aecms.variants'
-    (e.g. experiment=cs_real's windows of training days); None where it names neither."""
+    in place of theirs: its aecms_fit_cycle, its aecms_variants' keys over aecms.variants'
+    (e.g. experiment=cs_real's windows of training days) and its aecms_soc_ref_kinetic_grid;
+    None where it names none of them."""
     fit_cycle, variants = reward_cfg.get("aecms_fit_cycle"), reward_cfg.get("aecms_variants")
-    if not fit_cycle and not variants:
+    kinetic_grid = reward_cfg.get("aecms_soc_ref_kinetic_grid")
+    if not fit_cycle and not variants and kinetic_grid is None:
         return None
     settings = aecms_settings()
     if fit_cycle:
         settings["fit_cycle"] = str(fit_cycle)
+    if kinetic_grid is not None:
+        shares = list(kinetic_grid) if isinstance(kinetic_grid, Sequence) \
+            and not isinstance(kinetic_grid, str) else []
+        if not shares or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                 and 0.0 <= x <= 1.0 for x in shares):
+            raise HevRlError(f"reward.aecms_soc_ref_kinetic_grid={kinetic_grid!r}: must be a "
+                             "non-empty list of shares of the kinetic energy in [0, 1], or null")
+        settings["soc_ref_kinetic_grid"] = [float(x) for x in shares]
     if variants:
         from hev_rl.conf_files import load_group_config
 

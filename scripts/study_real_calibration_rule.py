@@ -16,8 +16,11 @@ cache). `--variants real_days` calibrates on the same fit days with the library'
 eight variants drawn from the training days as experiment=cs_real draws its episodes (a day,
 a window from a stop to a stop of 20-40 min) instead of crops of the fit days: adopted in
 ef96a82 (experiment=cs_real's reward.aecms_variants), so `real` here is the library's rule on the
-crops it replaced. Prints each calibration's record and, per calibration, the summed scored fuel / the
-WLTP-C3 one's and the days ending beyond 0.02.
+crops it replaced. `--variants real_kinetic` calibrates as real_days with the kinetic shares of
+`--kinetic-grid` (0-1 in steps of 0.2) in place of conf/optimal.yaml's (0-0.6): adopted
+2026-12-25 (experiment=cs_real's reward.aecms_soc_ref_kinetic_grid), so `real_days` here is the
+calibration with the library's grid it replaced. Prints each calibration's record and, per
+calibration, the summed scored fuel / the WLTP-C3 one's and the days ending beyond 0.02.
 """
 
 from __future__ import annotations
@@ -73,17 +76,24 @@ def main() -> None:
                         help="beside wltp and real, of: real_mean (the rule on the mean |dSOC|), "
                              "real_days (the calibration cycles' variants drawn from the training "
                              "days as experiment=cs_real's episodes are, instead of crops of the "
-                             "two fit days)")
+                             "two fit days), real_kinetic (real_days with --kinetic-grid)")
+    parser.add_argument("--kinetic-grid", default="0,0.2,0.4,0.6,0.8,1.0",
+                        help="real_kinetic's shares of the kinetic energy")
     args = parser.parse_args()
     variants = args.variants.split(",")
-    unknown = sorted(set(variants) - {"real_mean", "real_days"})
+    allowed = ("real_mean", "real_days", "real_kinetic")
+    unknown = sorted(set(variants) - set(allowed))
     if unknown:
-        parser.error(f"--variants: unknown {', '.join(unknown)}; allowed real_mean, real_days")
+        parser.error(f"--variants: unknown {', '.join(unknown)}; allowed {', '.join(allowed)}")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from hev_rl.resolve import aecms_controller, aecms_settings, resolve_cycle
     from hev_rl.sim.real import split_days
 
-    real_days = real_aecms_settings([])
+    # cs_real's calibration on the days, with the library's kinetic grid (as before 2026-12-25)
+    real_days = {**real_aecms_settings([]),
+                 "soc_ref_kinetic_grid": aecms_settings()["soc_ref_kinetic_grid"]}
+    real_kinetic = {**real_days,
+                    "soc_ref_kinetic_grid": [float(x) for x in args.kinetic_grid.split(",")]}
     days = split_days("validation")
     for vehicle in args.vehicles.split(","):
         problem = problem_of("cs_real", vehicle, [])
@@ -96,10 +106,14 @@ def main() -> None:
         if "real_days" in variants:
             controllers["real_days"] = aecms_controller(
                 vehicle, False, real_days, overrides=problem["aecms_overrides"])
+        if "real_kinetic" in variants:
+            controllers["real_kinetic"] = aecms_controller(
+                vehicle, False, real_kinetic, overrides=problem["aecms_overrides"])
         if "real_mean" in variants:
             controllers["real_mean"] = with_mean_rule(
                 aecms_controller, vehicle, False, real, overrides=problem["aecms_overrides"])
         total, off = dict.fromkeys(controllers, 0.0), dict.fromkeys(controllers, 0)
+        worst = dict.fromkeys(controllers, 0.0)
         for name, aecms in controllers.items():
             c = aecms.calibration
             print(f"{vehicle} {name}: s0 {c.equivalence_factor:.4f}, soc_feedback {c.soc_feedback}, "
@@ -112,9 +126,11 @@ def main() -> None:
                                problem["start_cost_kj"])
                 total[name] += m["scored_fuel_kwh"]
                 off[name] += abs(m["final_soc"] - m["init_soc"]) > 0.02
+                worst[name] = max(worst[name], abs(m["final_soc"] - m["init_soc"]))
         print(f"{vehicle} on the {len(days)} validation days: scored fuel / wltp's "
               + ", ".join(f"{n} {total[n] / total['wltp']:.4f}" for n in controllers)
-              + "; days beyond 0.02 " + ", ".join(f"{n} {off[n]}" for n in controllers) + "\n",
+              + "; days beyond 0.02 " + ", ".join(f"{n} {off[n]}" for n in controllers)
+              + "; worst |dSOC| " + ", ".join(f"{n} {worst[n]:.3f}" for n in controllers) + "\n",
               flush=True)
 
 

@@ -111,16 +111,18 @@ def test_each_step_is_the_argmin_of_fuel_plus_s_battery_by_hand(start_weight, st
             return stop_weight * price
         return 0.0
 
-    engine_on = switches = changed = 0
+    engine_on = switches = changed = idle = 0
     for i, applied, costs, plain in _hand_argmin(env, veh, cyc, candidates, s_of, charges_of):
         np.testing.assert_array_equal(traces[i], applied[int(np.argmin(costs))],
                                       err_msg=f"step {i}")
+        idle += traces[i, P.TRANS_KW_IN_REQ] <= 0  # where the kernel steps one candidate only
         was_on = traces[i - 1, P.FC_KW_OUT] > 0
         engine_on += traces[i, P.FC_KW_OUT] > 0
         switches += (traces[i, P.FC_KW_OUT] > 0) != was_on
         changed += int(np.argmin(costs)) != int(np.argmin(plain))
     assert engine_on > 5 and switches >= 2  # the test meets both sides of the engine's switch
     assert changed >= 1  # and steps where the hysteresis decides
+    assert idle >= 10  # and steps where the road asks no power
 
 
 def test_the_engine_policy_biases_a_ecms_for_or_against_the_engine_by_hand():

@@ -78,6 +78,9 @@ def test_bad_values_every_command(args, message, tmp_path):
     (["train", "reward.soc_ref=2"], "reward.soc_ref=2: a SOC must lie in [0, 1]"),
     (["train", "experiment=cs_engine", "reward.aecms_variants=3"],
      "reward.aecms_variants=3: must be a mapping of aecms.variants or train.cycle_augment keys"),
+    (["train", "experiment=cs_engine", "reward.aecms_soc_ref_kinetic_grid=[0.5,1.5]"],
+     "reward.aecms_soc_ref_kinetic_grid=[0.5, 1.5]: must be a non-empty list of shares of the "
+     "kinetic energy in [0, 1], or null"),
     (["train", "agent.mc_samples=1"], "agent.mc_samples=1: must be an integer >= 2"),
     (["train", "agent.action_prior=5"], "agent.action_prior=5: must be an action in [-1, 1]"),
     (["train", "agent.noise.ou_theta=-1"], "agent.noise.ou_theta=-1: must be a number >= 0"),

@@ -309,9 +309,13 @@ def test_the_real_presets_a_ecms_is_calibrated_on_windows_of_training_days_as_it
     assert settings["variants"] == {**library["variants"], "days": "train",
                                     "stop_crop_s": list(cfg.train.cycle_augment.stop_crop_s),
                                     "crop_min_fraction": 1.0}
+    # and its kinetic shares replace the library's grid, which they extend
+    grid = list(cfg.reward.aecms_soc_ref_kinetic_grid)
+    assert settings["soc_ref_kinetic_grid"] == grid
+    assert set(library["soc_ref_kinetic_grid"]) < set(grid)
     assert {k: v for k, v in settings.items() if k != "variants"} == {
         **{k: v for k, v in library.items() if k != "variants"},
-        "fit_cycle": settings["fit_cycle"]}
+        "fit_cycle": settings["fit_cycle"], "soc_ref_kinetic_grid": grid}
     fit = resolve_cycle(settings["fit_cycle"])
     cycles = calibration_cycles(fit, settings)
     assert len(cycles) == 1 + library["variants"]["count"] and cycles[0] is fit
@@ -333,12 +337,25 @@ def test_the_real_presets_a_ecms_is_calibrated_on_windows_of_training_days_as_it
 def test_reward_aecms_variants_refuses_a_key_that_names_no_setting():
     from hev_rl.resolve import reward_aecms_settings
 
-    assert reward_aecms_settings({"aecms_fit_cycle": None, "aecms_variants": None}) is None
+    assert reward_aecms_settings({"aecms_fit_cycle": None, "aecms_variants": None,
+                                  "aecms_soc_ref_kinetic_grid": None}) is None
     with pytest.raises(HevRlError, match=r"reward.aecms_variants: unknown key\(s\) \['counts'\]"):
         reward_aecms_settings({"aecms_variants": {"counts": 3}})
 
 
-def test_the_rewards_aecms_fit_cycle_and_variants_are_what_a_ecms_is_calibrated_on(monkeypatch):
+def test_reward_aecms_soc_ref_kinetic_grid_replaces_the_librarys_and_is_range_checked():
+    from hev_rl.resolve import aecms_settings, reward_aecms_settings
+
+    settings = reward_aecms_settings({"aecms_soc_ref_kinetic_grid": [0, 0.5, 1]})
+    assert settings == {**aecms_settings(), "soc_ref_kinetic_grid": [0.0, 0.5, 1.0]}
+    for bad in ([0.5, 1.5], [-0.1], [], "0.5", [True]):
+        with pytest.raises(HevRlError, match="reward.aecms_soc_ref_kinetic_grid=.*: must be a "
+                                             "non-empty list of shares"):
+            reward_aecms_settings({"aecms_soc_ref_kinetic_grid": bad})
+
+
+def test_the_rewards_aecms_fit_cycle_variants_and_kinetic_grid_are_what_a_ecms_is_calibrated_on(
+        monkeypatch):
     import hev_rl.resolve as resolve
 
     seen = {}
@@ -346,6 +363,7 @@ def test_the_rewards_aecms_fit_cycle_and_variants_are_what_a_ecms_is_calibrated_
     def calibrated(veh, trip, settings=None, overrides=()):
         settings = settings or resolve.aecms_settings()
         seen["fit_cycle"], seen["variants"] = settings["fit_cycle"], settings["variants"]
+        seen["kinetic"] = settings["soc_ref_kinetic_grid"]
         raise RuntimeError("calibrated")
 
     monkeypatch.setattr(resolve, "aecms_calibration", calibrated)
@@ -353,13 +371,18 @@ def test_the_rewards_aecms_fit_cycle_and_variants_are_what_a_ecms_is_calibrated_
     env = resolve.env_settings({"init_soc": "cs"})
     library = resolve.aecms_settings()
     windows = {"days": "train", "stop_crop_s": [1200, 2400], "crop_min_fraction": 1.0}
-    for fit, variants, expected, expected_variants in (
-            (None, None, library["fit_cycle"], library["variants"]),
-            ("cmap/4109114_1/2007-05-19", None, "cmap/4109114_1/2007-05-19", library["variants"]),
-            (None, windows, library["fit_cycle"], {**library["variants"], **windows})):
+    grid = library["soc_ref_kinetic_grid"]
+    for fit, variants, kinetic, expected, expected_variants, expected_kinetic in (
+            (None, None, None, library["fit_cycle"], library["variants"], grid),
+            ("cmap/4109114_1/2007-05-19", None, None, "cmap/4109114_1/2007-05-19",
+             library["variants"], grid),
+            (None, windows, None, library["fit_cycle"], {**library["variants"], **windows}, grid),
+            (None, None, [0.5, 1.0], library["fit_cycle"], library["variants"], [0.5, 1.0])):
         with pytest.raises(RuntimeError, match="calibrated"):
             resolve.resolve_reward(veh, real_cycle("tsdc/42648"),
                                    {"type": "equivalent_fuel", "equivalence_factor": "aecms",
-                                    "aecms_fit_cycle": fit, "aecms_variants": variants}, env, 0.3)
+                                    "aecms_fit_cycle": fit, "aecms_variants": variants,
+                                    "aecms_soc_ref_kinetic_grid": kinetic}, env, 0.3)
         assert seen["fit_cycle"] == expected
         assert seen["variants"] == expected_variants
+        assert seen["kinetic"] == expected_kinetic

@@ -81,3 +81,7 @@ aecms_fit_cycle: null
 # conf/optimal.yaml's aecms.variants (count, seed) or of train.cycle_augment that replace its
 # (experiment=cs_real: windows of training days, as its episodes are drawn); null keeps them.
 aecms_variants: null
+# With equivalence_factor=aecms: the kinetic shares the calibration tries (its reference lowered
+# by that share of the kinetic energy, in SOC), in place of conf/optimal.yaml's
+# aecms.soc_ref_kinetic_grid; null keeps that grid.
+aecms_soc_ref_kinetic_grid: null

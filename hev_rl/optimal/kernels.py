@@ -360,7 +360,11 @@ def greedy_choice(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, shares, mode, 
     Adaptive ECMS's step (`ActionMap.greedy_actions`). Its hysteresis on the engine's state: a
     candidate that starts the engine (it gave nothing the step before) also pays start_kj[b],
     one that stops it while the road asks for power pays stop_kj[b] (0, 0: switching free); one
-    that runs the engine pays on_kj[b] (a bias for or against the engine, any sign; 0: none)."""
+    that runs the engine pays on_kj[b] (a bias for or against the engine, any sign; 0: none).
+    Where the road asks no power, the first candidate is taken without stepping the others
+    (they give the engine nothing alike): the same traces to the bit, in 0.66 x the CPU of a
+    calibration's pass on a real day (no power asked on 44 % of its steps) and 0.74 x on
+    WLTP-C3 (41 %; scripts/bench_greedy.py)."""
     n_runs, n_candidates = shares.shape
     out = np.empty(P.N_SIGNALS)
     best = np.zeros(n_runs, dtype=np.int64)
@@ -381,6 +385,10 @@ def greedy_choice(veh, dt_s, cyc_mps, sin_slope, cos_slope, prev, shares, mode, 
             if cost < least:
                 least = cost
                 best[b] = k
+            if out[P.TRANS_KW_IN_REQ] <= 0.0:
+                # no traction demand: every candidate gives the engine nothing, so every one
+                # steps to this row at this cost, and the first is the tie's winner
+                break
     return best
 
 
