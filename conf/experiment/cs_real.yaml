@@ -28,12 +28,12 @@ reward:
     stop_crop_s: ${train.cycle_augment.stop_crop_s}
     crop_min_fraction: 1.0
   # Its kinetic shares over the whole range, 0-1 (conf/optimal.yaml's stop at 0.6, chosen on
-  # WLTP-C3): a window of a real day ends in a stop from up to 30 m/s, whose regeneration puts
-  # back up to 0.06 of a 1.6 kWh battery's SOC in its last 2 min (RAV4). A-ECMS alone on the 8
-  # validation days: scored fuel -0.24 % on the mean of the 10 vehicles (RAV4 -2.06 %, Volt
-  # -0.48, Yaris -0.32; Prius Two +0.45, i3 +0.03; five the same), days ending beyond 0.02 of the
-  # start 3 of 80 (RAV4 1, Prius Two 2; at most 0.024) against 0
-  # (scripts/results/study_real_calibration_rule.txt).
+  # WLTP-C3): a real day ends in a stop whose regeneration can bring back a large share of a
+  # small battery's SOC (the RAV4's fit days: 0.06 of its 1.6 kWh in their last 2 min). A-ECMS
+  # alone on the 8 validation days: scored fuel -0.24 % on the mean of the 10 vehicles (RAV4
+  # -2.06 %, Volt -0.48, Yaris -0.32; Prius Two +0.44, i3 +0.03; five the same), days ending
+  # beyond 0.02 of the start 3 of 80 (RAV4 1, Prius Two 2; at most 0.024) against 0
+  # (scripts/results/study_real_calibration_rule.txt, docs/real.md).
   aecms_soc_ref_kinetic_grid: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
 
 train:
