@@ -18,7 +18,9 @@ A-ECMS calibrated on WLTP-C3) come from a `scripts/bench_real.py --days validati
 --out (--refs); those of a vehicle it did not run are made here and added to its refs.csv.
 Prints the mean share of DP of each, and the paired bootstrap of each against A-ECMS and
 against base. `engine_kj5` and `engine_kj20`: the residual's authority at 5 and 20 kJ a unit of
-u instead of cs_engine's 10.
+u instead of cs_engine's 10. `gamma099` (cs_engine's critic until 2026-12-25, `base` then),
+`nstep30`, `gamma09` (cs_engine's since): the critic's horizon, gamma 0.99 with 10- and 30-step
+returns, gamma 0.9 with 5-step returns.
 """
 
 from __future__ import annotations
@@ -44,6 +46,12 @@ VARIANTS = {
     # the residual within a SOC band of A-ECMS's reference: beyond it u may only push back
     "soc_band01": ["env.residual_soc_band=0.01"],
     "soc_band02": ["env.residual_soc_band=0.02"],
+    # the critic's horizon: cs_engine had inherited cs_residual's gamma 0.99 and 10-step returns,
+    # never measured on the engine-timing policy (a start pays over the engine-on stretch it
+    # opens); gamma 0.9 with 5-step returns since 2026-12-25, chosen with these variants
+    "gamma099": ["agent.gamma=0.99", "agent.n_step=10"],
+    "nstep30": ["agent.gamma=0.99", "agent.n_step=30"],
+    "gamma09": ["agent.gamma=0.9", "agent.n_step=5"],
 }
 
 

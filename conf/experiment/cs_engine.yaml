@@ -20,6 +20,17 @@ env:
   # 0.02 of the start on 3 of 72 cells against 11 without; 0.02: +0.091, 9 cells.
   residual_soc_band: 0.0
 
+agent:
+  # The critic's horizon: gamma 0.9 with 5-step returns, not cs_residual's 0.99 with 10 (which
+  # this preset had inherited, never measured on it). The 8 validation days, Prius Prime, Yaris
+  # and Sonata, seeds 0-2, 30 episodes, RL minus A-ECMS calibrated on WLTP-C3, points of DP:
+  # gamma 0.9 / 5-step +0.229 [+0.143, +0.331], cells ending beyond 0.02 of the start 4 of 72;
+  # 0.99 / 10-step +0.175 [+0.100, +0.255], 11; 0.99 / 30-step +0.036 [-0.080, +0.155], 12
+  # (scripts/results/study_cs_generator.txt). A start's cost and the charge it leaves are in
+  # the step's reward (A-ECMS's s), so a shorter bootstrap fits what is left with less noise.
+  gamma: 0.9
+  n_step: 5
+
 train:
   # Chosen on validation data (the 8 validation days, Prius Prime and Yaris, seeds 0-2, RL
   # minus A-ECMS calibrated on WLTP-C3, points of DP): 10 episodes -0.018 [-0.164, +0.117],

@@ -9,6 +9,12 @@ defaults:
 
 experiment_name: cs_real
 
+# The critic is cs_engine's (gamma 0.9, 5-step returns since 2026-12-25; 0.99 and 10 before),
+# measured for this preset on the validation days before it was adopted (rav4, yaris,
+# prius_two, i3, volt, seeds 0-2; RL minus this preset's A-ECMS, points of DP): 0.99 / 10-step
+# -0.026 [-0.135, +0.077], 0.9 / 5-step +0.121 [+0.036, +0.208]
+# (scripts/results/bench_real_validation.txt).
+
 # Evaluated after training on a validation day (0.84 h, 39 km); the test days are the bench's.
 cycle:
   trace: cmap/4107032_1/2007-05-21
