@@ -26,8 +26,8 @@ agent:
   # and Sonata, seeds 0-2, 30 episodes, RL minus A-ECMS calibrated on WLTP-C3, points of DP:
   # gamma 0.9 / 5-step +0.229 [+0.143, +0.331], cells ending beyond 0.02 of the start 4 of 72;
   # 0.99 / 10-step +0.175 [+0.100, +0.255], 11; 0.99 / 30-step +0.036 [-0.080, +0.155], 12
-  # (scripts/results/study_cs_generator.txt). A start's cost and the charge it leaves are in
-  # the step's reward (A-ECMS's s), so a shorter bootstrap fits what is left with less noise.
+  # (scripts/results/study_cs_generator.txt). bench_cs then: RL minus A-ECMS -0.018 -> +0.091
+  # [-0.024, +0.206], cells beyond 0.02 17 -> 25 (scripts/results/bench_cs_engine.txt).
   gamma: 0.9
   n_step: 5
 
