@@ -20,7 +20,9 @@ Prints the mean share of DP of each, and the paired bootstrap of each against A-
 against base. `engine_kj5` and `engine_kj20`: the residual's authority at 5 and 20 kJ a unit of
 u instead of cs_engine's 10. `gamma099` (cs_engine's critic until 2026-12-25, `base` then),
 `nstep30`, `gamma09` (cs_engine's since): the critic's horizon, gamma 0.99 with 10- and 30-step
-returns, gamma 0.9 with 5-step returns.
+returns, gamma 0.9 with 5-step returns. Runs are reused by name under --out, and `base` is the
+preset as it was when its runs were trained: outputs/study/cs_generator30/base holds gamma 0.99
+runs (pass `gamma099` to name them, or a new --out for today's preset).
 """
 
 from __future__ import annotations
