@@ -9,7 +9,10 @@ not stopped. (SIGINT is only noted while the loop runs: the step it lands in, an
 episode's evaluation included, is finished first, so the checkpoint never holds half a step.)
 
 Run folder: config.yaml, metrics.csv, checkpoints/{episode_1,last,final}.pt, learning_curve.png,
-evaluation.png (RL against rule-based on the training cycle), eval_traces.csv.
+evaluation.png (RL against rule-based on the training cycle), eval_traces.csv. final.pt is the
+policy the run delivers: the last episode's, or with `train.keep_best` the episode whose
+evaluation on the training cycle scored least (checkpoints/best.pt, kept as it is found; run.json
+names the episode as kept_episode).
 """
 
 from __future__ import annotations
@@ -79,11 +82,15 @@ class LoopState:
 
 
 def write_training_record(run_dir: Path, episodes: int, finished: bool,
-                          inputs: dict[str, str] | None = None) -> None:
+                          inputs: dict[str, str] | None = None,
+                          kept_episode: int | None = None) -> None:
     """run.json after metrics.csv (hev_rl/runs.py): what tells this run whole from damaged.
     `inputs` (the run's first record only): the digests of the user's files it is made from,
-    which a resume or a transfer finds unchanged or refuses."""
+    which a resume or a transfer finds unchanged or refuses. `kept_episode`: the episode whose
+    policy final.pt holds (train.keep_best)."""
     extra = {} if inputs is None else {"inputs": inputs}
+    if kept_episode is not None:
+        extra["kept_episode"] = kept_episode
     runs.write_record(run_dir, ["config.yaml", "metrics.csv"], command="train",
                       episodes=episodes, finished=finished, **extra)
 
@@ -259,6 +266,9 @@ class _Session:
         # Read once: each OmegaConf lookup in the step loop cost ~3 % of a training's time.
         self.episodes = int(cfg.train.episodes)
         self.eval_every = int(cfg.train.eval_every_episodes)
+        # Runs saved before the key existed delivered their last episode.
+        self.keep_best = bool(OmegaConf.select(cfg, "train.keep_best", default=False))
+        self.keep_best_soc_tol = OmegaConf.select(cfg, "train.keep_best_soc_tol", default=None)
         self.steps_per_episode = len(setup.cycle) - 1
         self.planned_steps = self.episodes * self.steps_per_episode
         self.rule = RuleController(setup.vehicle).drive(setup.cycle, setup.init_soc)
@@ -319,6 +329,10 @@ class _Session:
         loop.step = 0
         loop.episode_return = 0.0
         loop.needs_reset = True
+        if self.keep_best and ev is not None and self.kept_episode() == episode_done:
+            # Before last.pt: a run killed between the two resumes from the episode before and
+            # runs this one again, step for step, so best.pt never lags the rows.
+            self.checkpoint(run_dir / "checkpoints" / "best.pt")
         self.checkpoint(run_dir / "checkpoints" / "last.pt")
         if episode_done in list(self.cfg.train.checkpoint_episodes or []):
             _copy_atomic(run_dir / "checkpoints" / "last.pt",
@@ -326,6 +340,9 @@ class _Session:
         self.last_eval = ev if ev is not None else self.last_eval
         if episode_callback is not None:
             episode_callback(episode_done, self.agent)
+
+    def kept_episode(self) -> int | None:
+        return kept_episode(self.loop.rows, self.training.setup.init_soc, self.keep_best_soc_tol)
 
     def checkpoint(self, path: Path) -> None:
         loop = self.loop
@@ -350,7 +367,18 @@ class _Session:
         trained more episodes makes an earlier transfer's table another policy's: it is kept
         aside as transfer_<time>.csv (and .png), not reported as this run's."""
         run_dir, loop = self.run_dir, self.loop
-        _copy_atomic(run_dir / "checkpoints" / "last.pt", run_dir / "checkpoints" / "final.pt")
+        kept_ep = self.kept_episode() if self.keep_best else None
+        if kept_ep is not None and kept_ep != int(loop.rows[-1]["episode"]):
+            best = run_dir / "checkpoints" / "best.pt"
+            state = load_checkpoint(best, self.training.setup.vehicle.describe())
+            if len(state["loop"]["rows"]) != kept_ep:
+                raise HevRlError(f"{best} holds episode {len(state['loop']['rows'])}, where "
+                                 f"metrics.csv's best is episode {kept_ep}: the run is damaged")
+            _copy_atomic(best, run_dir / "checkpoints" / "final.pt")
+            self.agent.load_state_dict(state["agent"])
+            self.last_eval = evaluate_policy(self.agent, self.training.setup)
+        else:
+            _copy_atomic(run_dir / "checkpoints" / "last.pt", run_dir / "checkpoints" / "final.pt")
         if not loop.rows:
             return
         if rows_before_resume is not None and len(loop.rows) > rows_before_resume:
@@ -358,12 +386,31 @@ class _Session:
             if kept is not None:
                 sys.stderr.write(f"note: {run_dir}'s transfer.csv evaluated an earlier policy: "
                                  f"kept as {kept.name}; run hev-rl transfer again\n")
-        write_training_record(run_dir, len(loop.rows), finished=True)
+        write_training_record(run_dir, len(loop.rows), finished=True, kept_episode=kept_ep)
         if self.last_eval is None:  # resumed after the last episode: evaluate again
             self.last_eval = evaluate_policy(self.agent, self.training.setup)
         setup = self.training.setup
         _write_figures(run_dir, loop.rows, self.last_eval.result, self.rule, setup.vehicle,
                        setup.cycle)
+
+
+def kept_episode(rows: list[dict[str, Any]], init_soc: float | None = None,
+                 soc_tol: float | None = None) -> int | None:
+    """The evaluated episode with the least scored fuel on the training cycle, the last of
+    equals (a later policy has learned from more); None before any evaluation. With `soc_tol`
+    (train.keep_best_soc_tol), among the evaluations that ended within it of `init_soc` where
+    any did: the SOC correction prices a run's end linearly, at its own average efficiencies,
+    and a run that ends far off can score least without being the better policy."""
+    evaluated = [r for r in rows
+                 if r.get("scored_fuel_kwh") is not None and np.isfinite(r["scored_fuel_kwh"])]
+    if soc_tol is not None and init_soc is not None:
+        balanced = [r for r in evaluated if abs(float(r["final_soc"]) - init_soc) <= soc_tol]
+        evaluated = balanced or evaluated
+    scored = [(float(r["scored_fuel_kwh"]), int(r["episode"])) for r in evaluated]
+    if not scored:
+        return None
+    least = min(fuel for fuel, _ in scored)
+    return max(episode for fuel, episode in scored if fuel == least)
 
 
 def _metrics_row(loop: LoopState, ev, wall_s: float, updates: int,

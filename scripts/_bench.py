@@ -46,10 +46,15 @@ def run_dir_of(out: Path, vehicle: str, seed: int) -> Path:
 
 
 def _row(vehicle: str, seed: int, run_dir: Path, wall_s: float, cpu_s: float) -> dict:
+    from hev_rl import runs
+
     last = pd.read_csv(run_dir / "metrics.csv").iloc[-1]
+    # the episode final.pt holds: train.keep_best's choice, else the last
+    kept = (runs.read_record(run_dir) or {}).get("kept_episode", int(last.episode))
     return {"vehicle": vehicle, "seed": seed, "run_dir": str(run_dir), "wall_s": wall_s,
             "cpu_s": cpu_s, "env_steps": int(last.env_steps), "updates": int(last.updates),
-            "env_steps_per_s": last.env_steps / wall_s, "updates_per_s": last.updates / wall_s}
+            "env_steps_per_s": last.env_steps / wall_s, "updates_per_s": last.updates / wall_s,
+            "kept_episode": int(kept)}
 
 
 def preset(experiment: str) -> list[str]:
@@ -65,7 +70,8 @@ def train_timed(experiment: str, vehicle: str, seed: int, out: Path,
     else the machine runs meanwhile (wall time on a shared machine is not). `eval_last_only`:
     the learning curve evaluated after the last episode only (train.eval_every_episodes = the
     episode count), for a benchmark that scores the final policy itself: the training is the
-    same to the bit, 0.85 x the CPU on experiment=cs_real (scripts/bench_eval_cost.py)."""
+    same to the bit, 0.85 x the CPU on experiment=cs_real (scripts/bench_eval_cost.py). Not
+    where the preset keeps its best episode (train.keep_best), which needs every evaluation."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from hev_rl.config import compose
     from hev_rl.train import train
@@ -83,7 +89,7 @@ def train_timed(experiment: str, vehicle: str, seed: int, out: Path,
         shutil.rmtree(run_dir)
     cfg = compose("train", [*preset(experiment), f"vehicle={vehicle}", f"seed={seed}",
                             "train.progress=false", f"run_dir={run_dir}", *overrides])
-    if eval_last_only:
+    if eval_last_only and not cfg.train.keep_best:  # keep_best chooses on every evaluation
         cfg.train.eval_every_episodes = int(cfg.train.episodes)
     began, began_cpu = time.perf_counter(), time.process_time()
     train(cfg)

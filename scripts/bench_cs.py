@@ -23,7 +23,10 @@ km, the maximum speed miss and the end SOC.
 
 A cell passes when RL's scored fuel is at most 1.03 x DP's on WLTP-C3 and 1.05 x DP's on the
 others, at most the rule's, its maximum speed miss within the rule's + 0.1 m/s and
-|end SOC - start SOC| <= 0.02. Against A-ECMS: per cycle, the median over the runs of RL's scored
+|end SOC - start SOC| <= 0.02; where DP itself cannot end so (its run, the optimum with the end
+priced within cs_fallback_tol and held by a steep penalty beyond, ends further: regeneration
+that fills the battery on US06), the stated fallback: |end SOC - DP's end SOC| <= 0.02, the
+same tolerance about the end the optimum reaches. Against A-ECMS: per cycle, the median over the runs of RL's scored
 fuel and starts per km against A-ECMS's; the mean share of DP over the cells, RL's and A-ECMS's,
 with a 95 % paired bootstrap interval of the difference; each one's worst cell. And DP's own
 check: no strategy's scored fuel below DP's by more than its stated grid error on the problem
@@ -150,9 +153,29 @@ def judge(cells: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
     out["ok_vs_dp"] = out[fuel] <= limit * out[f"dp_{fuel}"]
     out["ok_vs_rule"] = out[fuel] <= out[f"rule_{fuel}"]
     out["ok_miss"] = out.max_speed_miss_mps <= out.rule_max_speed_miss_mps + MISS_SLACK_MPS
-    out["ok_soc"] = (out.final_soc - out.init_soc).abs() <= SOC_TOLERANCE
+    out["soc_target"] = soc_target(out.init_soc, out.dp_final_soc)
+    out["ok_soc"] = (out.final_soc - out.soc_target).abs() <= SOC_TOLERANCE
     out["passed"] = out[["ok_vs_dp", "ok_vs_rule", "ok_miss", "ok_soc"]].all(axis=1)
     return out
+
+
+def soc_target(init_soc: pd.Series, dp_final_soc: pd.Series) -> pd.Series:
+    """The end SOC a run is checked against: its start, or where DP's own run ends beyond
+    SOC_TOLERANCE of it (DP cannot balance the cell), DP's end."""
+    return init_soc.where((dp_final_soc - init_soc).abs() <= SOC_TOLERANCE, dp_final_soc)
+
+
+def soc_summary(result: pd.DataFrame) -> str:
+    """The SOC check in counts: beyond the tolerance of the start, and of the target (the
+    check), with the cells where DP itself cannot balance."""
+    strict = int(((result.final_soc - result.init_soc).abs() > SOC_TOLERANCE).sum())
+    fallback = result[result.soc_target != result.init_soc]
+    cells = sorted({(r.vehicle, r.cycle, r.dp_final_soc - r.init_soc)
+                    for _, r in fallback.iterrows()})
+    return (f"SOC: {strict} of {len(result)} runs end beyond {SOC_TOLERANCE} of their start; "
+            f"{int((~result.ok_soc).sum())} fail the check (within {SOC_TOLERANCE} of the start, "
+            f"or of DP's end where DP itself ends beyond it: "
+            + (", ".join(f"{v} {c} {d:+.4f}" for v, c, d in cells) or "none") + ")")
 
 
 def paired_bootstrap(diff: np.ndarray, reps: int = 10_000, seed: int = 0) -> tuple[float, float]:
@@ -288,10 +311,12 @@ def main() -> None:
                   f"{row.share_of_dp_pct:.1f} %, miss {row.max_speed_miss_mps:.2f} m/s, "
                   f"dSOC {row.final_soc - row.init_soc:+.3f})")
         print(f"\ncells passed: {int(result.passed.sum())} / {len(result)}")
+        print(soc_summary(result))
         print("\n" + against_aecms(result))
         print("\n" + dp_check(result, refs, problems[vehicles[0]]))
         print("\ntraining (one process per run, one torch thread):")
-        print(trains[["vehicle", "seed", "wall_s", "cpu_s", "env_steps_per_s", "updates_per_s"]]
+        print(trains[["vehicle", "seed", "wall_s", "cpu_s", "env_steps_per_s", "updates_per_s",
+                      "kept_episode"]]
               .round(1).to_string(index=False))
         print(f"median training wall {trains.wall_s.median():.0f} s (max {trains.wall_s.max():.0f}"
               f" s), CPU {trains.cpu_s.median():.0f} s (max {trains.cpu_s.max():.0f} s), "

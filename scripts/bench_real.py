@@ -23,7 +23,8 @@ share of DP's. Prints one line per (day, strategy): the mean share over vehicles
 mean share of DP over the cells of RL on real days against A-ECMS calibrated on the same days,
 with a 95 % paired bootstrap interval of the difference (and the same for the WLTP-C3-trained
 pair: how far certification training carries); the cells beyond 1.03 x DP's scored fuel or
-|end SOC - start| > 0.02; the wall time. Writes bench_real.csv (cells, wide) and
+|end SOC - start| > 0.02 (or from DP's end, where DP's own run ends further: bench_cs's
+fallback); the wall time. Writes bench_real.csv (cells, wide) and
 bench_real.png (share of DP per day against the day's mean speed) under --out.
 """
 
@@ -45,6 +46,7 @@ from bench_cs import (
     metrics_of,
     paired_bootstrap,
     problem_of,
+    soc_target,
 )
 
 DAY_LIMIT = 1.03          # x DP's scored fuel, every day
@@ -91,13 +93,14 @@ def _refs(vehicle: str, days: list[str], problem: dict, real_settings: dict) -> 
 def judge(cells: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
     """One row per (vehicle, seed, day, strategy) with its share of DP and its checks; the
     references repeated for every seed, so that each pair below is paired cell by cell."""
-    dp = refs[refs.strategy == "dp"].set_index(["vehicle", "cycle"])[FUEL].rename("dp_fuel")
+    dp = (refs[refs.strategy == "dp"].set_index(["vehicle", "cycle"])[[FUEL, "final_soc"]]
+          .rename(columns={FUEL: "dp_fuel", "final_soc": "dp_final_soc"}))
     seeds = cells[["vehicle", "seed"]].drop_duplicates()
     others = refs[refs.strategy != "dp"].merge(seeds, on="vehicle")
     out = pd.concat([cells, others], ignore_index=True).join(dp, on=["vehicle", "cycle"])
     out["share_of_dp_pct"] = 100 * out.dp_fuel / out[FUEL]
     out["ok_fuel"] = out[FUEL] <= DAY_LIMIT * out.dp_fuel
-    out["ok_soc"] = (out.final_soc - out.init_soc).abs() <= SOC_TOLERANCE
+    out["ok_soc"] = (out.final_soc - soc_target(out.init_soc, out.dp_final_soc)).abs() <= SOC_TOLERANCE
     return out
 
 

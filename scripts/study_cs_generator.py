@@ -13,11 +13,13 @@ with itself in random order, cropped to at least half, 0.5 m/s of smoothed speed
 a checkpoint after every episode. Each is scored twice on the 8 validation days of
 conf/real_split.yaml (data no setting of the WLTP-C3 bench was chosen on besides SAC's check,
 docs/hybrids.md): its final actor, and the actor of the episode whose evaluation on WLTP-C3
-(metrics.csv, the training cycle) had the least scored fuel (`_best`). The references (DP,
+(metrics.csv, the training cycle) had the least scored fuel (`_best`), and that among the
+episodes whose evaluation there ended within 0.02 of the start (`_bestbal`, where any did). The references (DP,
 A-ECMS calibrated on WLTP-C3) come from a `scripts/bench_real.py --days validation` run's
 --out (--refs); those of a vehicle it did not run are made here and added to its refs.csv.
-Prints the mean share of DP of each, and the paired bootstrap of each against A-ECMS and
-against base. `engine_kj5` and `engine_kj20`: the residual's authority at 5 and 20 kJ a unit of
+Prints the mean share of DP of each, and the paired bootstrap of each against A-ECMS, against
+base and (a `_best`) against its own last. Trained with train.keep_best=false whatever the preset
+says, so that final.pt is the last episode's. `engine_kj5` and `engine_kj20`: the residual's authority at 5 and 20 kJ a unit of
 u instead of cs_engine's 10. `gamma099` (cs_engine's critic until 2026-12-25, `base` then),
 `nstep30`, `gamma09` (cs_engine's since): the critic's horizon, gamma 0.99 with 10- and 30-step
 returns, gamma 0.9 with 5-step returns. Runs are reused by name under --out, and `base` is the
@@ -57,26 +59,42 @@ VARIANTS = {
 }
 
 
-def best_checkpoint(run_dir: Path) -> str:
+# `_bestbal`: the best among the evaluations on WLTP-C3 that ended within this of the start
+# (train.keep_best_soc_tol's value in conf/experiment/cs_engine.yaml when it was chosen here)
+BALANCED_SOC_TOL = 0.02
+
+
+def best_checkpoint(run_dir: Path, soc_tol: float | None = None) -> str:
     """The checkpoint of the episode whose evaluation on the training cycle had the least scored
-    fuel (the last of equals)."""
+    fuel (the last of equals); with `soc_tol`, among those that ended within it of the start
+    (train.keep_best's choice, with train.keep_best_soc_tol)."""
+    from hev_rl.train import kept_episode
+    from hev_rl.transfer import open_run
+
     metrics = pd.read_csv(run_dir / "metrics.csv")
-    fuel = metrics.scored_fuel_kwh.to_numpy()
-    episode = int(metrics.episode.iloc[len(fuel) - 1 - fuel[::-1].argmin()])
+    init_soc = open_run(run_dir).setup.init_soc if soc_tol is not None else None
+    episode = kept_episode(metrics.to_dict("records"), init_soc, soc_tol)
     return "final.pt" if episode == int(metrics.episode.iloc[-1]) else f"episode_{episode}.pt"
 
 
 def _trained_and_scored(variant: str, vehicle: str, seed: int, out: Path, days: list[str],
                         start_cost_kj: float, episodes: int) -> list[dict]:
     every = "[" + ",".join(str(e) for e in range(1, episodes)) + "]"
+    # the last episode's actor as final.pt, whatever the preset delivers: this study scores the
+    # last and the best itself (keep_best's choice, made here from the same metrics.csv)
     row = train_timed("cs_engine", vehicle, seed, out / variant, [
-        *VARIANTS[variant], f"train.episodes={episodes}", f"train.checkpoint_episodes={every}"])
-    rows = []
+        *VARIANTS[variant], f"train.episodes={episodes}", f"train.checkpoint_episodes={every}",
+        "train.keep_best=false"])
+    rows, scored = [], {}
+    run_dir = Path(row["run_dir"])
     for label, checkpoint in ((variant, "final.pt"),
-                              (f"{variant}_best", best_checkpoint(Path(row["run_dir"])))):
-        scored = evaluate_final(row, days, lambda res: metrics_of(res, start_cost_kj), checkpoint)
+                              (f"{variant}_best", best_checkpoint(run_dir)),
+                              (f"{variant}_bestbal", best_checkpoint(run_dir, BALANCED_SOC_TOL))):
+        if checkpoint not in scored:  # the same actor is scored once
+            scored[checkpoint] = evaluate_final(
+                row, days, lambda res: metrics_of(res, start_cost_kj), checkpoint)
         rows += [{**r, "strategy": label, "checkpoint": checkpoint, "wall_s": row["wall_s"],
-                  "cpu_s": row["cpu_s"]} for r in scored]
+                  "cpu_s": row["cpu_s"]} for r in scored[checkpoint]]
     return rows
 
 
@@ -125,7 +143,9 @@ def main() -> None:
         print(wide.groupby("vehicle").mean().to_string())
     print("mean " + "  ".join(f"{c} {wide[c].mean():.3f}" for c in wide.columns))
     for a in [c for c in wide.columns if c != "aecms_wltp"]:
-        for b in ("aecms_wltp", "base"):
+        own = a.removesuffix("_bestbal").removesuffix("_best")
+        mine = (own, f"{own}_best") if a.endswith("_bestbal") else (own,)
+        for b in dict.fromkeys(("aecms_wltp", "base", *mine)):
             if a == b or b not in wide:
                 continue
             diff = (wide[a] - wide[b]).to_numpy()
@@ -139,8 +159,9 @@ def main() -> None:
     kept = cells.drop_duplicates(["vehicle", "seed", "strategy"])
     print("checkpoints kept: " + ", ".join(
         f"{r.strategy} {r.vehicle} s{r.seed} {r.checkpoint}" for r in kept.itertuples()
-        if r.strategy.endswith("_best")))
-    print(f"training CPU s: {kept.groupby(kept.strategy.str.replace('_best', '')).cpu_s.mean().round(1).to_dict()}")
+        if r.strategy.endswith(("_best", "_bestbal"))))
+    trained = kept.strategy.str.replace(r"_best(bal)?$", "", regex=True)
+    print(f"training CPU s: {kept.groupby(trained).cpu_s.mean().round(1).to_dict()}")
 
 
 if __name__ == "__main__":

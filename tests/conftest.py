@@ -62,6 +62,22 @@ def write_cycle_head(folder, source: str, samples: int, name: str | None = None)
 
 
 @pytest.fixture(scope="session")
+def stop_and_resume():
+    """`run(overrides, at_step)`: train with `overrides` (which name the run_dir), stopped as by
+    Ctrl-C at global step `at_step`, then resumed to the end."""
+    def run(overrides: list[str], at_step: int) -> None:
+        from hev_rl.config import compose
+        from hev_rl.train import TrainingInterrupted, train
+
+        run_dir = next(o.split("=", 1)[1] for o in overrides if o.startswith("run_dir="))
+        with pytest.raises(TrainingInterrupted):
+            train(compose("train", [*overrides, f"train.interrupt_at_step={at_step}"]))
+        resume = [f"train.resume={run_dir}", "train.progress=false"]
+        train(compose("train", resume), resume)
+    return run
+
+
+@pytest.fixture(scope="session")
 def cycle_head():
     return write_cycle_head
 

@@ -58,3 +58,29 @@ def test_cells_are_judged_against_dp_on_their_own_vehicle_and_day(bench_real):
     diff = rl.share_of_dp_pct.to_numpy() - ae.share_of_dp_pct.to_numpy()
     assert f"over 8 cells: {diff.mean():+.3f} points" in line
     assert f"above in {int((diff > 0).sum())}" in line
+
+
+def test_soc_check_is_about_the_start_or_where_dp_cannot_about_dp_end(bench_real):
+    """The stated fallback of the SOC check (bench_cs.soc_target), in both benches: within 0.02
+    of the start; where DP's own run ends beyond that (cannot balance the cell), within 0.02 of
+    DP's end."""
+    refs = pd.DataFrame([_row("a", "d1", "dp", 10.0, d_soc=0.045), _row("a", "d2", "dp", 20.0,
+                                                                          d_soc=0.004)])
+    cells = pd.DataFrame([_row("a", d, "rl_real", 11.0, d_soc=x, seed=s)
+                          for s, (d, x) in enumerate([("d1", 0.030), ("d1", 0.062), ("d1", 0.070),
+                                                      ("d1", 0.0), ("d2", 0.030),
+                                                      ("d2", -0.019)])])
+    out = bench_real.judge(cells, refs).sort_values("seed")
+    assert out.ok_soc.tolist() == [True, True, False, False, False, True]
+
+    bench_cs = sys.modules["bench_cs"]
+    wide_refs = pd.DataFrame([{**_row("a", d, s, 9.0 if s == "dp" else 12.0,
+                                      d_soc=0.045 if (s, d) == ("dp", "d1") else 0.0),
+                               "max_speed_miss_mps": 0.0, "starts_per_km": 1.0}
+                              for s in ("dp", "rule", "ecms", "aecms") for d in ("d1", "d2")])
+    cs_cells = cells.drop(columns="strategy").assign(max_speed_miss_mps=0.0, starts_per_km=1.0)
+    judged = bench_cs.judge(cs_cells, wide_refs).sort_values("seed")
+    assert judged.ok_soc.tolist() == [True, True, False, False, False, True]
+    assert "SOC: 4 of 6 runs end beyond 0.02 of their start; 3 fail the check" in (
+        bench_cs.soc_summary(judged))
+    assert "a d1 +0.0450" in bench_cs.soc_summary(judged)

@@ -143,7 +143,7 @@ def test_resume_guards(short_cycle, tmp_path):
 
 
 @pytest.mark.slow  # 10-25 s: kept out of the 4-minute default run
-def test_training_on_generated_cycles_and_resuming_one(short_cycle, tmp_path):
+def test_training_on_generated_cycles_and_resuming_one(short_cycle, tmp_path, stop_and_resume):
     """With the cycle generator on, each episode drives its own variant; evaluation stays on
     the training cycle; an interrupted run resumes on the same variant."""
     augment = ["train.cycle_augment.enabled=true", "train.cycle_augment.crop_min_fraction=0.6",
@@ -152,11 +152,7 @@ def test_training_on_generated_cycles_and_resuming_one(short_cycle, tmp_path):
     steps = metrics(full).env_steps.tolist()
     assert steps[0] < 200 and len(set(pd.Series(steps).diff().dropna())) > 1  # crops vary
     stopped = tmp_path / "stopped"
-    with pytest.raises(TrainingInterrupted):
-        train(compose("train", quick(short_cycle, stopped, *augment,
-                                     f"train.interrupt_at_step={steps[0] + 20}")))
-    resume = [f"train.resume={stopped}", "train.progress=false"]
-    train(compose("train", resume), resume)
+    stop_and_resume(quick(short_cycle, stopped, *augment), at_step=steps[0] + 20)
     pd.testing.assert_frame_equal(metrics(full).drop(columns="wall_s"),
                                   metrics(stopped).drop(columns="wall_s"), check_exact=True)
 

@@ -6,6 +6,7 @@ was never stopped."""
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import signal
@@ -336,3 +337,69 @@ def test_a_benchmark_training_evaluated_last_only_is_the_same_training(minute_cy
             other = final_agent(Path(rows[True]["run_dir"]))[key]
             assert all(torch.equal(v, other[k]) for k, v in value.items()
                        if isinstance(v, torch.Tensor)), key
+
+
+def test_kept_episode_is_the_least_scored_evaluated_episode_the_last_of_equals():
+    rows = [{"episode": 1, "scored_fuel_kwh": 2.0}, {"episode": 2, "scored_fuel_kwh": float("nan")},
+            {"episode": 3, "scored_fuel_kwh": 1.5}, {"episode": 4, "scored_fuel_kwh": 1.5},
+            {"episode": 5, "scored_fuel_kwh": 1.7}]
+    assert train_module.kept_episode(rows) == 4
+    assert train_module.kept_episode(rows[:2]) == 1
+    assert train_module.kept_episode(rows[1:2]) is None
+    # train.keep_best_soc_tol: among the evaluations that ended within it of the start, where any did
+    socs = {1: 0.60, 3: 0.55, 4: 0.57, 5: 0.61}
+    for r in rows:
+        r["final_soc"] = socs.get(r["episode"], float("nan"))
+    assert train_module.kept_episode(rows, init_soc=0.6, soc_tol=0.02) == 5
+    assert train_module.kept_episode(rows, init_soc=0.6, soc_tol=0.035) == 4
+    assert train_module.kept_episode(rows[2:4], init_soc=0.6, soc_tol=0.02) == 4  # none balanced
+    assert train_module.kept_episode(rows, init_soc=0.6) == 4
+
+
+def test_keep_best_delivers_the_best_episode_and_trains_as_without(minute_cycle, tmp_path,
+                                                                   no_figures, monkeypatch):
+    """train.keep_best: final.pt holds the agent of the episode that scored least (here episode
+    2, by scripted scores), the very checkpoint a plain run takes after episode 2; the training
+    itself (every metrics.csv row, last.pt) is the same run's as without the option."""
+    scores = iter([3.0, 1.0, 2.0, 1.5] * 2)
+    monkeypatch.setattr(train_module, "scored_fuel_kwh", lambda result, cost: next(scores))
+    runs = {}
+    for keep in (False, True):
+        run_dir = tmp_path / f"keep_{keep}"
+        train(compose("train", quick(minute_cycle, run_dir, "train.episodes=4",
+                                     f"train.keep_best={str(keep).lower()}",
+                                     "train.checkpoint_episodes=[2]")))
+        runs[keep] = run_dir
+    pd.testing.assert_frame_equal(metrics(runs[False]), metrics(runs[True]))
+    record = json.loads((runs[True] / "run.json").read_text())
+    assert record["kept_episode"] == 2 and "kept_episode" not in json.loads(
+        (runs[False] / "run.json").read_text())
+
+    def agent_of(run_dir: Path, name: str) -> dict:
+        return torch.load(run_dir / "checkpoints" / name, weights_only=True)["agent"]
+
+    def same(a: dict, b: dict) -> bool:
+        return all(torch.equal(v, b["actor"][k]) for k, v in a["actor"].items())
+
+    kept, plain_episode_2 = final_agent(runs[True]), agent_of(runs[False], "episode_2.pt")
+    assert same(kept, plain_episode_2)
+    assert not same(kept, agent_of(runs[True], "last.pt"))
+    assert same(final_agent(runs[False]), agent_of(runs[True], "last.pt"))
+
+
+def test_keep_best_survives_an_interruption(minute_cycle, tmp_path, no_figures, monkeypatch,
+                                           stop_and_resume):
+    """Stopped in episode 3 after the best (episode 2) and resumed: final.pt is the uninterrupted
+    run's, the best checkpoint written before the stop."""
+    def scripted():
+        scores = iter([3.0, 1.0, 2.0, 1.5])
+        monkeypatch.setattr(train_module, "scored_fuel_kwh", lambda result, cost: next(scores))
+
+    keep = ["train.episodes=4", "train.keep_best=true"]
+    scripted()
+    full = train(compose("train", quick(minute_cycle, tmp_path / "full", *keep)))
+    scripted()
+    stopped = tmp_path / "stopped"
+    stop_and_resume(quick(minute_cycle, stopped, *keep), at_step=2 * STEPS + 30)
+    assert json.loads((stopped / "run.json").read_text())["kept_episode"] == 2
+    assert_same_run(stopped, full)

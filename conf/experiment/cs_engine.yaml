@@ -40,3 +40,16 @@ train:
   # (scripts/study_cs_generator.py, scripts/results/study_cs_generator.txt). The benchmark
   # (scripts/results/bench_cs_engine.txt) then measured a training at 124-158 s of CPU.
   episodes: 30
+  # Deliver the episode that scored least on WLTP-C3 (the training cycle), not the last. The
+  # validation study's `_best` rows (the 8 validation days, Prius Prime, Yaris and Sonata, seeds
+  # 0-2, 30 episodes, share of DP): with this critic best minus last +0.096 [+0.014, +0.178],
+  # above in 44 of 72 cells (gamma09_best against A-ECMS +0.325 [+0.224, +0.442]); best minus
+  # last at the other settings tried: gamma 0.99 / 10-step -0.058, 30-step +0.109, 5 kJ +0.049,
+  # 20 kJ +0.155 (scripts/results/study_cs_generator.txt).
+  keep_best: true
+  # Among the episodes whose evaluation ended within 0.02 of the start, where any did: on the
+  # same cells a tie with the best of all, -0.000 [-0.014, +0.013] (one run of 27 changes, the
+  # Yaris's seed 2, whose best ended 0.059 low on WLTP-C3); kept for what a delivered policy
+  # should be, balanced on its own training cycle. bench_cs then: RL minus A-ECMS +0.091
+  # [-0.024, +0.206] -> +0.212 [+0.102, +0.325] (scripts/results/bench_cs_engine.txt).
+  keep_best_soc_tol: 0.02

@@ -49,6 +49,9 @@ train:
   # +0.047 [-0.044, +0.137]; 15 minus 30 +0.114 [+0.020, +0.205]. Half the CPU of 30
   # (scripts/results/bench_real_validation.txt).
   episodes: 15
+  # cs_engine delivers its best episode on WLTP-C3; this preset's evaluation after each episode
+  # is on a validation day (cycle.trace), and keeping its best was not measured: the last.
+  keep_best: false
   cycle_augment:
     enabled: true
     # each episode one training day, cut to a window from a stop to a stop of 20-40 min (a whole

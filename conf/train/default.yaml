@@ -9,6 +9,13 @@ resume: null
 eval_every_episodes: 1
 # Checkpoints after these episodes, plus the last one (final.pt).
 checkpoint_episodes: [1]
+# Deliver (final.pt) the policy of the evaluated episode that scored least on the training cycle
+# (scored_fuel_kwh, the last of equals; checkpoints/best.pt), not the last episode's: a choice
+# on training data, which the evaluation after each episode already makes. false: the last.
+keep_best: false
+# With keep_best: choose among the evaluations that ended within this of their start SOC, where
+# any did (charge sustaining; the SOC correction prices a far end linearly); null: among all.
+keep_best_soc_tol: null
 # Training episodes start at a SOC drawn uniformly within this of env.init_soc's start (clipped to
 # the window), so that the policy meets the SOCs it must correct; evaluation starts at the start.
 init_soc_spread: 0.0
