@@ -24,8 +24,8 @@ km, the maximum speed miss and the end SOC.
 A cell passes when RL's scored fuel is at most 1.03 x DP's on WLTP-C3 and 1.05 x DP's on the
 others, at most the rule's, its maximum speed miss within the rule's + 0.1 m/s and
 |end SOC - start SOC| <= 0.02; where DP itself cannot end so (its run, the optimum with the end
-priced within cs_fallback_tol and held by a steep penalty beyond, ends further: regeneration
-that fills the battery on US06), the stated fallback: |end SOC - DP's end SOC| <= 0.02, the
+priced within cs_fallback_tol and held by a steep penalty beyond, ends further: on US06, where
+no strategy holds the trace and DP's cost prices the miss beside the fuel), the stated fallback: |end SOC - DP's end SOC| <= 0.02, the
 same tolerance about the end the optimum reaches. Against A-ECMS: per cycle, the median over the runs of RL's scored
 fuel and starts per km against A-ECMS's; the mean share of DP over the cells, RL's and A-ECMS's,
 with a 95 % paired bootstrap interval of the difference; each one's worst cell. And DP's own
